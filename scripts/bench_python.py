@@ -39,6 +39,20 @@ def best(f: Callable[[], object], repeat: int) -> float:
     return min(timeit.repeat(f, number=1, repeat=repeat))
 
 
+def pair(
+    reference: Callable[[], object], ours: Callable[[], object], repeat_ref: int, repeat_ours: int
+) -> Tuple[float, float]:
+    """Best wall times (seconds) of the reference and of skelfilt, timed alternately (one run of each per round)
+    so that both see the same machine load."""
+    t_ref, t_ours = [], []
+    for i in range(max(repeat_ref, repeat_ours)):
+        if i < repeat_ref:
+            t_ref.append(best(reference, 1))
+        if i < repeat_ours:
+            t_ours.append(best(ours, 1))
+    return min(t_ref), min(t_ours)
+
+
 def numpy_soft_impute(x: np.ndarray, lam: float, max_iterations: int, tolerance: float) -> np.ndarray:
     """SoftImpute (Mazumder, Hastie & Tibshirani 2010) in numpy: Z <- S_lam(P_obs(X) + P_miss(Z))."""
     observed = ~np.isnan(x)
@@ -86,27 +100,53 @@ def main() -> None:
             out[t] = y[0]
         return out
 
+    def ours_online_out() -> np.ndarray:
+        f = skelfilt.Butterworth(fs=fs, cutoff=6.0, order=2)
+        out = np.empty_like(x)
+        for t in range(frames):
+            f.update(x[t], out=out[t])
+        return out.reshape(frames, -1)
+
+    def ours_online_new() -> np.ndarray:
+        f = skelfilt.Butterworth(fs=fs, cutoff=6.0, order=2)
+        out = np.empty_like(x)
+        for t in range(frames):
+            out[t] = f.update(x[t])
+        return out.reshape(frames, -1)
+
     toml = '[[stage]]\nkind = "butterworth"\ncutoff_hz = 6.0\norder = 2\n'
 
-    def ours_online() -> np.ndarray:
+    def ours_online_pipeline() -> np.ndarray:
         p = skelfilt.Pipeline.from_toml(toml, rate=fs)
-        return np.array([p.update(x[t])[0] for t in range(frames)]).reshape(frames, -1)
+        out = np.empty_like(x)
+        for t in range(frames):
+            out[t] = p.update(x[t])[0]
+        return out.reshape(frames, -1)
 
-    add(
-        f"Butterworth causal, online, {frames} frames x {points} points",
-        "scipy sosfilt per frame, carried zi",
-        best(scipy_online, args.repeat),
-        best(ours_online, args.repeat),
-        float(np.abs(scipy_online() - ours_online()).max()),
-    )
+    want = scipy_online()
+    for api, ours in [
+        ("`Butterworth.update(frame, out=...)`", ours_online_out),
+        ("`Butterworth.update(frame)`", ours_online_new),
+        ("`Pipeline.update(frame)`", ours_online_pipeline),
+    ]:
+        add(
+            f"Butterworth causal, online, {frames} frames x {points} points: {api}",
+            "scipy sosfilt per frame, carried zi",
+            *pair(scipy_online, ours, args.repeat, args.repeat),
+            float(np.abs(want - ours()).max()),
+        )
 
     # Butterworth, zero phase, offline.
     sos4 = ss.butter(4, 6.0, fs=fs, output="sos")
     add(
         f"Butterworth zero-phase, offline, {frames} x {channels}",
         "scipy sosfiltfilt",
-        best(lambda: ss.sosfiltfilt(sos4, flat, axis=0), args.repeat),
-        best(lambda: skelfilt.butterworth(x, fs=fs, cutoff=6.0, order=4), args.repeat),
+        *pair(
+            lambda: ss.sosfiltfilt(sos4, flat, axis=0),
+            lambda: skelfilt.butterworth(x, fs=fs, cutoff=6.0, order=4),
+            args.repeat,
+            args.repeat,
+        ),
         float(np.abs(ss.sosfiltfilt(sos4, flat, axis=0) - skelfilt.butterworth(flat, fs=fs, cutoff=6.0)).max()),
     )
 
@@ -114,15 +154,23 @@ def main() -> None:
     add(
         f"Savitzky-Golay w=15 p=3, offline, {frames} x {channels}",
         "scipy savgol_filter(mode='interp')",
-        best(lambda: ss.savgol_filter(flat, 15, 3, axis=0, mode="interp"), args.repeat),
-        best(lambda: skelfilt.savgol(x, window=15, order=3), args.repeat),
+        *pair(
+            lambda: ss.savgol_filter(flat, 15, 3, axis=0, mode="interp"),
+            lambda: skelfilt.savgol(x, window=15, order=3),
+            args.repeat,
+            args.repeat,
+        ),
         float(np.abs(ss.savgol_filter(flat, 15, 3, axis=0) - skelfilt.savgol(flat, window=15, order=3)).max()),
     )
     add(
         f"Savitzky-Golay velocity w=15 p=3, offline, {frames} x {channels}",
         "scipy savgol_filter(deriv=1)",
-        best(lambda: ss.savgol_filter(flat, 15, 3, deriv=1, delta=1 / fs, axis=0), args.repeat),
-        best(lambda: skelfilt.savgol(x, window=15, order=3, deriv=1, fs=fs), args.repeat),
+        *pair(
+            lambda: ss.savgol_filter(flat, 15, 3, deriv=1, delta=1 / fs, axis=0),
+            lambda: skelfilt.savgol(x, window=15, order=3, deriv=1, fs=fs),
+            args.repeat,
+            args.repeat,
+        ),
         float(
             np.abs(
                 ss.savgol_filter(flat, 15, 3, deriv=1, delta=1 / fs, axis=0)
@@ -163,8 +211,7 @@ def main() -> None:
     add(
         f"Kalman CV, online, {kframes} frames x {channels} channels",
         "filterpy KalmanFilter per channel",
-        best(filterpy_online, max(1, args.repeat // 2)),
-        best(ours_kalman, args.repeat),
+        *pair(filterpy_online, ours_kalman, max(1, args.repeat // 2), args.repeat),
         float(np.abs(filterpy_online() - ours_kalman()).max()),
     )
 
@@ -186,8 +233,7 @@ def main() -> None:
     add(
         f"One Euro, online, {frames} frames x {channels} channels",
         "OneEuroFilter (PyPI) per channel",
-        best(package_one_euro, args.repeat),
-        best(ours_one_euro, args.repeat),
+        *pair(package_one_euro, ours_one_euro, args.repeat, args.repeat),
         float(np.abs(package_one_euro() - ours_one_euro()).max()),
     )
 
@@ -199,8 +245,12 @@ def main() -> None:
     add(
         f"SoftImpute, 10 % missing, {frames} x {channels}",
         "numpy SoftImpute (same lambda, tol)",
-        best(lambda: numpy_soft_impute(holes, lam, 1000, 1e-9), max(1, args.repeat // 2)),
-        best(lambda: skelfilt.soft_impute(holes), args.repeat),
+        *pair(
+            lambda: numpy_soft_impute(holes, lam, 1000, 1e-9),
+            lambda: skelfilt.soft_impute(holes),
+            max(1, args.repeat // 2),
+            args.repeat,
+        ),
         float(np.abs(numpy_soft_impute(holes, lam, 1000, 1e-9) - skelfilt.soft_impute(holes)).max()),
     )
 
@@ -208,7 +258,8 @@ def main() -> None:
         "# Python benchmarks: skelfilt against scipy, filterpy, OneEuroFilter and numpy",
         "",
         "Generated by `scripts/bench_python.py` (timeit, best of "
-        f"{args.repeat} runs; every pair measured side by side in one process on the same data). Input: "
+        f"{args.repeat} runs; every pair measured side by side in one process on the same data, the reference and "
+        "skelfilt timed alternately so that both see the same machine load). Input: "
         f"`{RECORDING}` from `$SKELFILT_DATA` (in metres), {frames} frames x {points} points at {fs:g} Hz. "
         "Online rows feed one frame per call from Python (a `(J, 3)` array to skelfilt, one value per channel to the per-channel "
         "reference filters); offline rows filter the whole `(T, J, 3)` array (the reference gets `(T, 3J)`).",
@@ -229,10 +280,24 @@ def main() -> None:
         "assert the exact tolerances (1e-9 against scipy and filterpy, 1e-4 against the casiez One Euro reference).",
         "- SoftImpute: both stop at a relative change of 1e-9 with lambda = 0.01 x the Frobenius norm of the "
         "observed data; the numpy version uses full SVDs, skelfilt its faer workspace.",
-        "- Offline rows run the full pipeline stage: the array is copied into a `Motion`, every point is split "
-        "into segments at its gaps (none here) with a gap-fill pass, and provenance flags and a report are built; "
-        "scipy's C loops do none of that, which is why skelfilt is slower there on complete data. Online rows are "
-        "dominated by Python's per-call cost of the reference filters.",
+        "- Online Butterworth rows: every call filters one `(31, 3)` frame (93 channels, order 2, carried state, "
+        "steady-state start); the Python loop and the frame indexing `x[t]` are inside both timings. "
+        "`Butterworth.update(frame, out=...)` is the lean path: the frame is read in place, the result written "
+        "into the caller's array, no flags built and nothing allocated in Rust; `Butterworth.update(frame)` "
+        "returns a new array per call; `Pipeline.update` is the general online pipeline (any stages, values and "
+        "flags every call). Each skelfilt loop stores its outputs in a preallocated `(T, J, 3)` array. The reference "
+        "is `scipy.signal.sosfilt` on a `(1, 93)` slice with the state `zi` carried from call to call. The ratio "
+        "moves with the machine's load (scipy's per-call cost grows faster under load than skelfilt's): on this "
+        "shared machine it measured from about 45x (lightly loaded) to 70x (busy) for the `out=` path.",
+        "- Offline Butterworth and Savitzky-Golay rows: on complete (NaN-free) input `skelfilt.butterworth` "
+        "(zero-phase) and `skelfilt.savgol` take a direct path that filters all channels of the `(T, J, 3)` "
+        "array at once, frame by frame (channel-parallel recursions and dot products), with the GIL released; "
+        "its values are bit-identical to the pipeline path (asserted in `crates/pyfilt/tests/test_parity.py`). "
+        "Input with gaps runs the full pipeline stage (a `Motion`, segments at the gaps, gap fill, flags and a "
+        "report), which is slower. scipy filters the `(T, 93)` array along axis 0.",
+        "- Kalman and One Euro rows: the reference filters are pure Python, one object per channel, so their "
+        "per-call cost dominates; skelfilt runs them through `Pipeline.update` (`skelfilt.Kalman`, "
+        "`skelfilt.OneEuro`).",
         "- The machine is shared with other builds: ratios, not absolute times, are the result.",
         "",
     ]

@@ -1,15 +1,28 @@
-//! Round-trip latency: raw iceoryx2 ping-pong versus a round trip through `skelfilt serve`.
+//! Round-trip latency: raw iceoryx2 ping-pong versus a round trip through `skelfilt serve`, polling versus
+//! event-driven, 1 and 16 streams at 1 kHz, in one run.
 //!
 //! ```text
 //! cargo build --release -p skelfilt-daemon --bins --examples
-//! target/release/examples/bench_latency [SECONDS_PER_CASE]
+//! target/release/examples/bench_latency [SECONDS_PER_CASE [ROUNDS]]      # default 10 s in 5 rounds
 //! ```
 //!
-//! The client publishes `RawFrame`s at 1 kHz per stream (1 or 16 streams) and times each frame from its send to
-//! the arrival of the answer with the same stream id and sequence number. The baseline echo (a thread with its
-//! own node) copies each frame into a `RefinedFrame` and publishes it, polling its subscriber exactly as the
-//! daemon does (`node.wait(poll_interval)`), so the difference is the daemon's work: checks, per-stream state
-//! and the pipeline (the default preset, One Euro). Prints p50, p99, p99.9 and max in microseconds.
+//! The client publishes `RawFrame`s (33 points) at 1 kHz per stream and times each frame from just before
+//! its send to the arrival of the refined frame with the same stream id and sequence number. It sleeps on
+//! the refined event service between ticks ([`EventWaiter`]), and every server notifies it after each
+//! burst. Four servers, each in both stream counts:
+//!
+//! * `iceoryx2 echo, poll`: a thread with its own node copying each frame into a `RefinedFrame`, sleeping
+//!   `node.wait(50 us)` between polls (the daemon's loop before it became event-driven);
+//! * `skelfilt serve, poll`: the daemon with `fallback_cycle_us = 50`, the client not notifying, so the
+//!   daemon polls every 50 us as it did before;
+//! * `iceoryx2 echo, event`: the echo sleeping on the raw event service, the client notifying after each
+//!   tick's sends: the raw iceoryx2 event-driven ping-pong;
+//! * `skelfilt serve, event`: the daemon as shipped (defaults), the client notifying.
+//!
+//! The daemon runs the `kalman` preset (`rate_hz = 1000`). Each case's time is split into rounds, the
+//! cases alternating round by round, so slow drifts of a shared machine hit every case alike; the
+//! histograms of a case's rounds are merged. Prints p50, p99, p99.9 and max in microseconds and what the
+//! daemon adds over the echo of the same mode (differences of the percentiles, same run).
 
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -17,11 +30,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use skelfilt_daemon::serve::{DaemonConfig, create_node, open_raw_service, open_refined_service};
+use skelfilt_daemon::serve::{
+    DaemonConfig, EventWaiter, create_node, open_event_service, open_raw_service, open_refined_service,
+};
 use skelfilt_daemon::stats::read_stats;
 use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
 
 const RING: usize = 8192;
+const WARMUP_TICKS: u64 = 200;
 
 /// Where the send time of frame `seq` of `stream` is kept.
 fn slot(stream: u32, seq: u64) -> usize {
@@ -39,7 +55,7 @@ fn frame(stream: u32, k: u64, t_ns: i64) -> RawFrame {
         ..RawFrame::default()
     };
     for j in 0..33 {
-        let phase = k as f32 * 0.01 + j as f32;
+        let phase = k as f32 * 0.01 + j as f32 + stream as f32;
         f.xyz[3 * j] = phase.sin();
         f.xyz[3 * j + 1] = phase.cos();
         f.xyz[3 * j + 2] = 1.0;
@@ -47,8 +63,25 @@ fn frame(stream: u32, k: u64, t_ns: i64) -> RawFrame {
     f
 }
 
-/// The baseline: echo raw frames as refined frames, polling like the daemon.
-fn echo(config: &DaemonConfig, stop: &AtomicBool) {
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// The server polls every 50 us; the client does not notify.
+    Poll,
+    /// The server sleeps on the raw event service; the client notifies.
+    Event,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Poll => "poll",
+            Self::Event => "event",
+        }
+    }
+}
+
+/// The baseline: echo raw frames as refined frames, waking like the daemon in `mode`.
+fn echo(config: &DaemonConfig, mode: Mode, stop: &AtomicBool) {
     let node = create_node("bench-echo").expect("node");
     let raw = open_raw_service(&node, config).expect("raw");
     let refined = open_refined_service(&node, config).expect("refined");
@@ -58,9 +91,25 @@ fn echo(config: &DaemonConfig, stop: &AtomicBool) {
         .create()
         .expect("sub");
     let publisher = refined.publisher_builder().create().expect("pub");
-    let poll = Duration::from_micros(config.serve.poll_interval_us);
+    let waiter = EventWaiter::open(&node, config, &config.services.input).expect("raw listener");
+    let notifier = open_event_service(&node, config, &config.services.output)
+        .expect("refined event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
     let mut out = RefinedFrame::default();
-    while !stop.load(Ordering::Relaxed) && node.wait(poll).is_ok() {
+    while !stop.load(Ordering::Relaxed) {
+        match mode {
+            Mode::Poll => {
+                if node.wait(Duration::from_micros(50)).is_err() {
+                    break;
+                }
+            }
+            Mode::Event => {
+                waiter.wait(Duration::from_millis(10)).expect("wait");
+            }
+        }
+        let mut n = 0;
         while let Ok(Some(s)) = sub.receive() {
             let f = s.payload();
             out.stream_id = f.stream_id;
@@ -69,82 +118,202 @@ fn echo(config: &DaemonConfig, stop: &AtomicBool) {
             out.t_ns = f.t_ns;
             out.xyz = f.xyz;
             out.confidence = f.confidence;
+            out.daemon_seq += 1;
             publisher.send_copy(out).expect("send");
+            n += 1;
+        }
+        if n > 0 {
+            let _ = notifier.notify();
         }
     }
 }
 
-/// Publishes `streams` streams at 1 kHz for `seconds` and returns the round-trip histogram (ns).
-fn measure(config: &DaemonConfig, streams: u32, seconds: u64) -> Histogram<u64> {
+/// Records the round trip of `f` (1) unless it belongs to the warm-up or was already seen (0).
+fn take(sent_at: &mut [Option<Instant>], f: &RefinedFrame, hist: &mut Histogram<u64>) -> u64 {
+    match sent_at[slot(f.stream_id, f.seq)].take() {
+        Some(t0) if f.seq >= WARMUP_TICKS => {
+            hist.saturating_record(u64::try_from(t0.elapsed().as_nanos()).unwrap_or(u64::MAX));
+            1
+        }
+        _ => 0,
+    }
+}
+
+/// Publishes `streams` streams at 1 kHz for `seconds` (after a warm-up) and adds the round trips (ns) to
+/// `hist`; returns the frames answered and sent.
+fn measure(
+    config: &DaemonConfig,
+    mode: Mode,
+    streams: u32,
+    seconds: f64,
+    hist: &mut Histogram<u64>,
+) -> (u64, u64) {
     let node = create_node("bench-client").expect("node");
     let raw = open_raw_service(&node, config).expect("raw");
     let refined = open_refined_service(&node, config).expect("refined");
     let publisher = raw.publisher_builder().create().expect("pub");
+    let notifier = open_event_service(&node, config, &config.services.input)
+        .expect("raw event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
     let sub = refined
         .subscriber_builder()
         .buffer_size(config.serve.output_buffer)
         .create()
         .expect("sub");
-    let mut hist = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).expect("bounds");
+    let waiter = EventWaiter::open(&node, config, &config.services.output).expect("refined listener");
     let mut sent_at = vec![None::<Instant>; RING * streams as usize];
+    let (mut answered, mut sent) = (0, 0);
     let period = Duration::from_millis(1);
-    let warmup = 200; // ticks not recorded: connections and first-frame allocations settle
-    let ticks = seconds * 1000 + warmup;
+    #[expect(
+        clippy::cast_possible_truncation,
+        clippy::cast_sign_loss,
+        reason = "seconds is small and positive"
+    )]
+    let ticks = (seconds * 1000.0) as u64 + WARMUP_TICKS;
     let start = Instant::now();
+    let mut pending = Vec::with_capacity(streams as usize);
     for k in 0..ticks {
         let tick = start + period * u32::try_from(k).expect("ticks fit u32");
         loop {
             while let Ok(Some(s)) = sub.receive() {
-                let f = s.payload();
-                let slot = slot(f.stream_id, f.seq);
-                if let Some(t0) = sent_at[slot].take()
-                    && f.seq >= warmup
-                {
-                    hist.saturating_record(u64::try_from(t0.elapsed().as_nanos()).unwrap_or(u64::MAX));
-                }
+                answered += take(&mut sent_at, s.payload(), hist);
             }
-            if Instant::now() >= tick {
+            let now = Instant::now();
+            if now >= tick {
                 break;
             }
-            std::thread::yield_now();
+            waiter.wait(tick - now).expect("wait");
         }
         let t_ns = i64::try_from(k).expect("small") * 1_000_000;
-        for s in 0..streams {
-            sent_at[slot(s, k)] = Some(Instant::now());
-            publisher.send_copy(frame(s, k, t_ns)).expect("send");
+        pending.clear();
+        pending.extend((0..streams).map(|s| frame(s, k, t_ns)));
+        for f in &pending {
+            sent_at[slot(f.stream_id, k)] = Some(Instant::now());
+            publisher.send_copy(*f).expect("send");
+        }
+        if mode == Mode::Event {
+            notifier.notify().expect("notify");
+        }
+        if k >= WARMUP_TICKS {
+            sent += u64::from(streams);
         }
     }
-    // Drain the last answers.
+    // The last answers.
     let end = Instant::now() + Duration::from_millis(50);
     while Instant::now() < end {
         while let Ok(Some(s)) = sub.receive() {
-            let f = s.payload();
-            if let Some(t0) = sent_at[slot(f.stream_id, f.seq)].take() {
-                hist.saturating_record(u64::try_from(t0.elapsed().as_nanos()).unwrap_or(u64::MAX));
-            }
+            answered += take(&mut sent_at, s.payload(), hist);
         }
-        std::thread::yield_now();
+        waiter.wait(Duration::from_millis(1)).expect("wait");
     }
-    let _ = node;
-    hist
+    (answered, sent)
 }
 
-fn row(name: &str, streams: u32, h: &Histogram<u64>, expected: u64) {
-    let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-    println!(
-        "| {name:<16} | {streams:>2} | {:>7} / {expected:<7} | {:>7.1} | {:>7.1} | {:>7.1} | {:>8.1} |",
-        h.len(),
-        us(0.5),
-        us(0.99),
-        us(0.999),
-        h.max() as f64 / 1000.0
-    );
+/// The daemon's own processing-time percentiles (us) of the last round.
+#[derive(Default, Clone, Copy)]
+struct Processing {
+    frames: u64,
+    p50: f64,
+    p99: f64,
+    p999: f64,
 }
 
+#[derive(Clone)]
+struct Case {
+    name: String,
+    daemon: bool,
+    mode: Mode,
+    hist: Histogram<u64>,
+    answered: u64,
+    sent: u64,
+    processing: Processing,
+}
+
+fn write_config(mode: Mode) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!(
+        "skelfilt_bench_{}_{}.toml",
+        std::process::id(),
+        mode.name()
+    ));
+    let cycle = match mode {
+        Mode::Poll => "fallback_cycle_us = 50\n",
+        Mode::Event => "",
+    };
+    std::fs::write(
+        &path,
+        format!("[serve]\npreset = \"kalman\"\nrate_hz = 1000.0\n{cycle}"),
+    )
+    .expect("write bench config");
+    path
+}
+
+fn run_case(bin: &std::path::Path, case: &mut Case, streams: u32, seconds: f64, tag: &str) {
+    let prefix = format!("bench_{}_{tag}/", std::process::id());
+    if case.daemon {
+        let config_path = write_config(case.mode);
+        let config = DaemonConfig::load(&config_path)
+            .expect("bench config")
+            .with_prefix(&prefix);
+        let mut child = Command::new(bin)
+            .args(["serve", "--service-prefix", &prefix, "--config"])
+            .arg(&config_path)
+            .env("SKELFILT_LOG", "warn")
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("spawn skelfilt serve");
+        read_stats(&config, Duration::from_secs(5)).expect("daemon up");
+        let (a, s) = measure(&config, case.mode, streams, seconds, &mut case.hist);
+        std::thread::sleep(Duration::from_millis(600)); // the next stats report covers every frame
+        let stats = read_stats(&config, Duration::from_secs(2)).expect("stats");
+        let _ = Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status();
+        let _ = child.wait();
+        case.answered += a;
+        case.sent += s;
+        case.processing = Processing {
+            frames: stats.latency_count,
+            p50: stats.latency_p50_ns as f64 / 1e3,
+            p99: stats.latency_p99_ns as f64 / 1e3,
+            p999: stats.latency_p999_ns as f64 / 1e3,
+        };
+    } else {
+        let config = DaemonConfig::default().with_prefix(&prefix);
+        let stop = Arc::new(AtomicBool::new(false));
+        let echo_thread = {
+            let (c, s, m) = (config.clone(), Arc::clone(&stop), case.mode);
+            std::thread::spawn(move || echo(&c, m, &s))
+        };
+        std::thread::sleep(Duration::from_millis(100));
+        let (a, s) = measure(&config, case.mode, streams, seconds, &mut case.hist);
+        stop.store(true, Ordering::Relaxed);
+        echo_thread.join().expect("echo thread");
+        case.answered += a;
+        case.sent += s;
+    }
+}
+
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    h.value_at_quantile(q) as f64 / 1000.0
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg").map_or_else(
+        |_| "?".into(),
+        |s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "),
+    )
+}
+
+#[expect(
+    clippy::too_many_lines,
+    reason = "one linear script: run the cases, print three tables"
+)]
 fn main() {
-    let seconds: u64 = std::env::args()
-        .nth(1)
-        .map_or(3, |s| s.parse().expect("whole seconds"));
+    let mut args = std::env::args().skip(1);
+    let seconds: f64 = args.next().map_or(10.0, |s| s.parse().expect("seconds per case"));
+    let rounds: u32 = args.next().map_or(5, |s| s.parse().expect("rounds"));
     let exe = std::env::current_exe().expect("exe");
     let bin = exe
         .parent()
@@ -156,47 +325,95 @@ fn main() {
         "{} not built: cargo build --release -p skelfilt-daemon --bins",
         bin.display()
     );
-    println!("1 kHz per stream, {seconds} s per case, 33 points per frame; round trip in microseconds");
-    println!("| path             | streams | answered / sent | p50 | p99 | p99.9 | max |");
+    let cpus = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
+    println!(
+        "1 kHz per stream, {seconds} s per case in {rounds} rounds, 33 points per frame, kalman preset; \
+         {cpus} CPUs, load average at start {}",
+        loadavg()
+    );
+    let per_round = seconds / f64::from(rounds);
+    let template = |name: &str, daemon, mode| Case {
+        name: name.into(),
+        daemon,
+        mode,
+        hist: Histogram::new_with_bounds(1, 1_000_000_000, 3).expect("bounds"),
+        answered: 0,
+        sent: 0,
+        processing: Processing::default(),
+    };
+    println!();
+    println!("round trip in microseconds");
+    println!();
+    println!("| path | streams | answered / sent | p50 | p99 | p99.9 | max |");
     println!("|---|---|---|---|---|---|---|");
+    let mut summary = Vec::new();
     for streams in [1, 16] {
-        let expected = seconds * 1000 * u64::from(streams);
-        let config =
-            DaemonConfig::default().with_prefix(&format!("bench_{}_echo{streams}/", std::process::id()));
-        let stop = Arc::new(AtomicBool::new(false));
-        let echo_thread = {
-            let (c, s) = (config.clone(), Arc::clone(&stop));
-            std::thread::spawn(move || echo(&c, &s))
-        };
-        std::thread::sleep(Duration::from_millis(100));
-        let h = measure(&config, streams, seconds);
-        stop.store(true, Ordering::Relaxed);
-        echo_thread.join().expect("echo thread");
-        row("iceoryx2 echo", streams, &h, expected);
-
-        let prefix = format!("bench_{}_serve{streams}/", std::process::id());
-        let config = DaemonConfig::default().with_prefix(&prefix);
-        let mut child = Command::new(&bin)
-            .args(["serve", "--service-prefix", &prefix])
-            .env("SKELFILT_LOG", "warn")
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("spawn skelfilt serve");
-        read_stats(&config, Duration::from_secs(5)).expect("daemon up");
-        let h = measure(&config, streams, seconds);
-        let stats = read_stats(&config, Duration::from_secs(2)).expect("stats");
-        let _ = Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status();
-        let _ = child.wait();
-        row("skelfilt serve", streams, &h, expected);
-        println!(
-            "|   (daemon processing, its own clock) | {streams:>2} | {} frames | {:.1} | {:.1} | {:.1} | {:.1} |",
-            stats.latency_count,
-            stats.latency_p50_ns as f64 / 1000.0,
-            stats.latency_p99_ns as f64 / 1000.0,
-            stats.latency_p999_ns as f64 / 1000.0,
-            stats.latency_max_ns as f64 / 1000.0
-        );
+        let mut cases = [
+            template("iceoryx2 echo, poll", false, Mode::Poll),
+            template("skelfilt serve, poll", true, Mode::Poll),
+            template("iceoryx2 echo, event", false, Mode::Event),
+            template("skelfilt serve, event", true, Mode::Event),
+        ];
+        for round in 0..rounds {
+            for (i, case) in cases.iter_mut().enumerate() {
+                run_case(&bin, case, streams, per_round, &format!("{streams}_{round}_{i}"));
+            }
+        }
+        for c in &cases {
+            println!(
+                "| {} | {streams} | {} / {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                c.name,
+                c.answered,
+                c.sent,
+                us(&c.hist, 0.5),
+                us(&c.hist, 0.99),
+                us(&c.hist, 0.999),
+                c.hist.max() as f64 / 1000.0
+            );
+        }
+        summary.push((streams, cases));
     }
+    println!();
+    println!("what the daemon adds over the echo of the same mode (serve minus echo, microseconds)");
+    println!();
+    println!(
+        "| mode | streams | p50 | p99 | p99.9 | daemon's own processing p50 / p99 / p99.9 (last round) |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for (streams, cases) in &summary {
+        for pair in cases.chunks(2) {
+            let (echo, serve) = (&pair[0].hist, &pair[1].hist);
+            let p = pair[1].processing;
+            println!(
+                "| {} | {streams} | {:+.1} | {:+.1} | {:+.1} | {:.1} / {:.1} / {:.1} ({} frames) |",
+                pair[1].mode.name(),
+                us(serve, 0.5) - us(echo, 0.5),
+                us(serve, 0.99) - us(echo, 0.99),
+                us(serve, 0.999) - us(echo, 0.999),
+                p.p50,
+                p.p99,
+                p.p999,
+                p.frames
+            );
+        }
+    }
+    println!();
+    println!("event-driven over polling (ratio of percentiles, same run)");
+    println!();
+    println!("| path | streams | p50 | p99 | p99.9 |");
+    println!("|---|---|---|---|---|");
+    for (streams, cases) in &summary {
+        for (poll, event) in [(&cases[0], &cases[2]), (&cases[1], &cases[3])] {
+            let r = |q| us(&event.hist, q) / us(&poll.hist, q);
+            println!(
+                "| {} | {streams} | {:.2} | {:.2} | {:.2} |",
+                event.name.trim_end_matches(", event"),
+                r(0.5),
+                r(0.99),
+                r(0.999)
+            );
+        }
+    }
+    println!();
+    println!("load average at end {}", loadavg());
 }

@@ -1,10 +1,17 @@
 //! Bounded soak of `skelfilt serve`: many streams at a fixed rate for a while, checking that no input frame is
-//! lost and that the daemon's memory stays bounded.
+//! lost and that the daemon's memory stays bounded; it also reports the daemon's CPU time, so the same run
+//! answers "how many streams does one core hold".
 //!
 //! ```text
 //! scripts/soak.sh                     # 16 streams at 500 Hz for 20 s
 //! target/release/examples/soak STREAMS HZ SECONDS
+//! SOAK_PRESET=kalman SOAK_DAEMON_CPU=0 taskset -c 1 target/release/examples/soak 64 1000 20
 //! ```
+//!
+//! `SOAK_PRESET` picks the daemon's pipeline preset (default: the config default); `SOAK_DAEMON_CPU=N`
+//! starts the daemon under `taskset -c N` (one core). The client publishes every stream's frame of a tick,
+//! notifies the daemon once (iceoryx2 event service) and sleeps on the refined event service until the
+//! next tick.
 //!
 //! Passes (exit 0) when the daemon received and refined every frame sent (no rejection, no sequence gap), this
 //! client received every refined frame, and the daemon's resident memory (sampled from `/proc/PID/statm` once
@@ -13,8 +20,10 @@
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
-use skelfilt_daemon::serve::{DaemonConfig, create_node, open_raw_service, open_refined_service};
-use skelfilt_daemon::stats::{read_stats, rss_of};
+use skelfilt_daemon::serve::{
+    DaemonConfig, EventWaiter, create_node, open_event_service, open_raw_service, open_refined_service,
+};
+use skelfilt_daemon::stats::{cpu_time_of, read_stats, rss_of};
 use skelfilt_daemon::wire::RawFrame;
 
 fn arg<T: std::str::FromStr>(n: usize, default: T) -> T {
@@ -40,12 +49,25 @@ fn main() -> ExitCode {
         .join("skelfilt");
     let prefix = format!("soak_{}/", std::process::id());
     let config = DaemonConfig::default().with_prefix(&prefix);
-    let mut child = Command::new(&bin)
-        .args(["serve", "--service-prefix", &prefix])
+    let preset = std::env::var("SOAK_PRESET").ok();
+    let cpu = std::env::var("SOAK_DAEMON_CPU").ok();
+    let mut cmd = if let Some(cpu) = &cpu {
+        let mut c = Command::new("taskset");
+        c.args(["-c", cpu]).arg(&bin);
+        c
+    } else {
+        Command::new(&bin)
+    };
+    cmd.args(["serve", "--service-prefix", &prefix]);
+    if let Some(p) = &preset {
+        cmd.args(["--preset", p]);
+    }
+    let mut child = cmd
         .env("SKELFILT_LOG", "warn")
         .stdout(Stdio::null())
         .spawn()
         .expect("spawn skelfilt serve");
+    // `taskset` execs the daemon: same pid.
     let pid = child.id().to_string();
     read_stats(&config, Duration::from_secs(5)).expect("daemon up");
 
@@ -58,6 +80,12 @@ fn main() -> ExitCode {
         .buffer_size(config.serve.output_buffer)
         .create()
         .expect("sub");
+    let notifier = open_event_service(&node, &config, &config.services.input)
+        .expect("raw event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
+    let waiter = EventWaiter::open(&node, &config, &config.services.output).expect("refined listener");
 
     let period = Duration::from_nanos(1_000_000_000 / hz);
     let ticks = hz * seconds;
@@ -65,6 +93,7 @@ fn main() -> ExitCode {
     let mut last_seq = vec![None::<u64>; streams as usize];
     let mut out_of_order = 0_u64;
     let mut rss = Vec::new();
+    let cpu_start = cpu_time_of(&pid);
     let start = Instant::now();
     let mut next_sample = start;
     let mut f = RawFrame {
@@ -83,10 +112,11 @@ fn main() -> ExitCode {
                 }
                 *last = Some(r.seq);
             }
-            if Instant::now() >= tick {
+            let now = Instant::now();
+            if now >= tick {
                 break;
             }
-            std::thread::sleep(Duration::from_micros(100));
+            waiter.wait(tick - now).expect("wait on refined event");
         }
         if Instant::now() >= next_sample {
             rss.push(rss_of(&pid).unwrap_or(0));
@@ -104,13 +134,18 @@ fn main() -> ExitCode {
             }
             publisher.send_copy(f).expect("send");
         }
+        notifier.notify().expect("notify");
     }
+    let cpu_end = cpu_time_of(&pid);
+    let wall = start.elapsed();
     let end = Instant::now() + Duration::from_secs(1);
     while Instant::now() < end && received < ticks * u64::from(streams) {
         while let Ok(Some(_)) = sub.receive() {
             received += 1;
         }
-        std::thread::sleep(Duration::from_millis(1));
+        waiter
+            .wait(Duration::from_millis(1))
+            .expect("wait on refined event");
     }
     std::thread::sleep(Duration::from_millis(600));
     let stats = read_stats(&config, Duration::from_secs(2)).expect("stats");
@@ -124,7 +159,12 @@ fn main() -> ExitCode {
         .copied()
         .unwrap_or(0)
         .saturating_sub(rss.get(1).copied().unwrap_or(0));
-    println!("soak: {streams} streams x {hz} Hz x {seconds} s = {sent} frames sent");
+    println!(
+        "soak: {streams} streams x {hz} Hz x {seconds} s = {sent} frames sent, preset {}, daemon on {}",
+        preset.as_deref().unwrap_or("(config default)"),
+        cpu.as_deref()
+            .map_or_else(|| "any CPU".to_owned(), |c| format!("CPU {c}"))
+    );
     println!(
         "daemon: in {} out {} rejected {rejected} seq_gaps {} publish_errors {}; client received {received}, \
          out of order {out_of_order}",
@@ -144,6 +184,17 @@ fn main() -> ExitCode {
             .collect::<Vec<_>>(),
         growth as f64 / 1_048_576.0
     );
+    if let (Some(a), Some(b)) = (cpu_start, cpu_end) {
+        let cpu = b.saturating_sub(a);
+        println!(
+            "daemon CPU time while publishing: {:.3} s of {:.3} s wall = {:.1} % of one core; {:.2} us per frame \
+             (all its work: waits, receive, refine, publish, notify)",
+            cpu.as_secs_f64(),
+            wall.as_secs_f64(),
+            100.0 * cpu.as_secs_f64() / wall.as_secs_f64(),
+            cpu.as_secs_f64() * 1e6 / sent.max(1) as f64
+        );
+    }
     let ok = stats.frames_in == sent
         && stats.frames_out == sent
         && rejected == 0

@@ -24,6 +24,8 @@ enum Command {
     Refine(cli::refine::RefineArgs),
     /// Every method x every noise type x every recording: markdown, CSV, JSON tables and optional plots.
     Eval(cli::eval::EvalArgs),
+    /// Fit a learned model (low-dimensional Kalman or K-SVD dictionary) on clean recordings and write its JSON.
+    Train(cli::train::TrainArgs),
     /// Refine skeleton streams from iceoryx2 shared memory until SIGINT/SIGTERM (see docs/wire.md).
     Serve(skelfilt_daemon::serve::cli::ServeArgs),
     /// Print the running daemon's counters and latency percentiles.
@@ -40,6 +42,7 @@ fn main() -> anyhow::Result<()> {
         Command::Info(args) => cli::info::run(&args),
         Command::Refine(args) => cli::refine::run(&args),
         Command::Eval(args) => cli::eval::run(&args),
+        Command::Train(args) => cli::train::run(&args),
         Command::Serve(args) => Ok(args.run()?),
         Command::Stats(args) => Ok(args.run()?),
         Command::Record(args) => Ok(args.run()?),

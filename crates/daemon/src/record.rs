@@ -5,6 +5,10 @@
 //! frame, encoded exactly as its `#[repr(C)]` layout ([`RawFrame::encode`], [`RefinedFrame::encode`]); chunks
 //! are zstd-compressed. `log_time` is the wall-clock receive time in ns, `publish_time` the frame's `t_ns`
 //! (0 if negative), `sequence` its `seq` truncated to 32 bits.
+//!
+//! Each channel's metadata holds `type_name`, `layout` (`docs/wire.md`), `units` (the configured wire units,
+//! `m` or `mm`) and, when `point_names` is configured, `point_names` (one per line), so that
+//! `skelfilt::io::read_mcap_bytes` (`skelfilt refine rec.mcap`, `skelfilt.read` in Python) names the points.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -18,9 +22,9 @@ use crate::serve::{DaemonConfig, ServeError, create_node, open_raw_service, open
 use crate::wire::{C_HEADER, RAW_TYPE_NAME, REFINED_TYPE_NAME, RawFrame, RefinedFrame};
 
 /// Schema encoding of our channels: the data is a C declaration of the payload.
-pub const SCHEMA_ENCODING: &str = "skelfilt-c-struct";
+pub const SCHEMA_ENCODING: &str = skelfilt::io::wire::SCHEMA_ENCODING;
 /// Message encoding of our channels: the little-endian bytes of the `#[repr(C)]` structure.
-pub const MESSAGE_ENCODING: &str = "skelfilt-wire-v1";
+pub const MESSAGE_ENCODING: &str = skelfilt::io::wire::MESSAGE_ENCODING;
 
 /// Failure of [`record`].
 #[derive(Debug, thiserror::Error)]
@@ -92,11 +96,26 @@ impl core::fmt::Debug for Recorder {
 }
 
 impl Recorder {
-    /// Creates `path` with channels `raw_topic` and `refined_topic`.
+    /// Creates `path` with channels `raw_topic` and `refined_topic` (metadata: units metres, no point names).
     ///
     /// # Errors
     /// [`RecordError`] if the file cannot be created or written.
     pub fn create(path: &Path, raw_topic: &str, refined_topic: &str) -> Result<Self, RecordError> {
+        Self::create_with_layout(path, raw_topic, refined_topic, skelfilt::Units::M, &[])
+    }
+
+    /// Creates `path` with channels `raw_topic` and `refined_topic` whose metadata records the coordinate
+    /// `units` and, if not empty, the `point_names` (see the module documentation).
+    ///
+    /// # Errors
+    /// [`RecordError`] if the file cannot be created or written.
+    pub fn create_with_layout(
+        path: &Path,
+        raw_topic: &str,
+        refined_topic: &str,
+        units: skelfilt::Units,
+        point_names: &[String],
+    ) -> Result<Self, RecordError> {
         let mcap_err = |error| RecordError::Mcap {
             path: path.to_owned(),
             error,
@@ -118,10 +137,15 @@ impl Recorder {
             .add_schema(REFINED_TYPE_NAME, SCHEMA_ENCODING, C_HEADER.as_bytes())
             .map_err(mcap_err)?;
         let meta = |ty: &str| {
-            BTreeMap::from([
+            let mut m = BTreeMap::from([
                 ("type_name".to_owned(), ty.to_owned()),
                 ("layout".to_owned(), "docs/wire.md".to_owned()),
-            ])
+                (skelfilt::io::META_UNITS.to_owned(), units.symbol().to_owned()),
+            ]);
+            if !point_names.is_empty() {
+                m.insert(skelfilt::io::META_POINT_NAMES.to_owned(), point_names.join("\n"));
+            }
+            m
         };
         let raw_channel = writer
             .add_channel(raw_schema, raw_topic, MESSAGE_ENCODING, &meta(RAW_TYPE_NAME))
@@ -231,7 +255,13 @@ pub fn record(config: &DaemonConfig, options: &RecordOptions) -> Result<RecordSu
         .buffer_size(config.serve.output_buffer)
         .create()
         .map_err(|e| ipc("create refined subscriber", &e))?;
-    let mut recorder = Recorder::create(&options.path, &config.services.input, &config.services.output)?;
+    let mut recorder = Recorder::create_with_layout(
+        &options.path,
+        &config.services.input,
+        &config.services.output,
+        config.serve.units,
+        &config.serve.point_names,
+    )?;
     log::info!(
         "recording `{}` and `{}` into {}",
         config.services.input,

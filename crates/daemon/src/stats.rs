@@ -76,6 +76,22 @@ pub fn rss_of(pid: &str) -> Option<u64> {
     Some(pages * 4096)
 }
 
+/// CPU time (user plus system) used so far by process `pid` (`"self"` or a number), from fields 14 and 15
+/// of `/proc/PID/stat` (`None` where unavailable).
+///
+/// The fields count clock ticks of `USER_HZ`, which Linux fixes at 100 per second for user space on
+/// every architecture iceoryx2 supports here; the resolution is therefore 10 ms.
+pub fn cpu_time_of(pid: &str) -> Option<Duration> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may contain spaces: count fields after its end.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace();
+    // `rest` starts at field 3 (state); utime and stime are fields 14 and 15.
+    let utime: u64 = fields.nth(11)?.parse().ok()?;
+    let stime: u64 = fields.next()?.parse().ok()?;
+    Some(Duration::from_millis((utime + stime) * 10))
+}
+
 /// Fills a [`StatsFrame`] from the daemon's counters.
 pub fn build_frame<'a>(
     started: Instant,

@@ -11,20 +11,23 @@
 //! [`RefinedFrame::encode`] write the in-memory layout in little-endian order, field by field, and the `decode`
 //! functions read it back with a clear error for a short buffer.
 
+use core::mem::offset_of;
+
 use iceoryx2::prelude::ZeroCopySend;
+use skelfilt::io::wire as layout;
 use skelfilt_filters::Provenance;
 
 /// Most points one frame can carry.
-pub const MAX_POINTS: usize = 128;
+pub const MAX_POINTS: usize = layout::MAX_POINTS;
 /// Coordinates in one frame's `xyz` array (`3 * MAX_POINTS`).
-pub const MAX_COORDS: usize = 3 * MAX_POINTS;
+pub const MAX_COORDS: usize = layout::MAX_COORDS;
 /// Most streams in one stats frame.
 pub const MAX_STATS_STREAMS: usize = 64;
 
 /// iceoryx2 type name of [`RawFrame`].
-pub const RAW_TYPE_NAME: &str = "SkelfiltRawFrameV1";
+pub const RAW_TYPE_NAME: &str = layout::RAW_TYPE_NAME;
 /// iceoryx2 type name of [`RefinedFrame`].
-pub const REFINED_TYPE_NAME: &str = "SkelfiltRefinedFrameV1";
+pub const REFINED_TYPE_NAME: &str = layout::REFINED_TYPE_NAME;
 /// iceoryx2 type name of [`StatsFrame`].
 pub const STATS_TYPE_NAME: &str = "SkelfiltStatsV1";
 
@@ -373,28 +376,30 @@ impl RefinedFrame {
     }
 }
 
-/// The C declaration of the wire structures, as written into MCAP schemas and `docs/wire.md`.
-pub const C_HEADER: &str = r#"#include <stdint.h>
-#define SKELFILT_MAX_POINTS 128
-/* iceoryx2 type name "SkelfiltRawFrameV1", 2072 bytes, align 8 */
-typedef struct {
-    uint32_t stream_id;
-    uint32_t point_count;
-    uint64_t seq;
-    int64_t  t_ns;
-    float    xyz[3 * SKELFILT_MAX_POINTS];   /* NaN = missing */
-    float    confidence[SKELFILT_MAX_POINTS]; /* NaN = none */
-} SkelfiltRawFrameV1;
-/* iceoryx2 type name "SkelfiltRefinedFrameV1", 2216 bytes, align 8 */
-typedef struct {
-    uint32_t stream_id;
-    uint32_t point_count;
-    uint64_t seq;
-    int64_t  t_ns;
-    uint64_t processing_ns;
-    uint64_t daemon_seq;
-    float    xyz[3 * SKELFILT_MAX_POINTS];
-    float    confidence[SKELFILT_MAX_POINTS];
-    uint8_t  provenance[SKELFILT_MAX_POINTS]; /* 0 measured 1 filtered 2 filled 3 predicted 4 rejected 5 missing */
-} SkelfiltRefinedFrameV1;
-"#;
+/// The C declaration of the wire structures, as written into MCAP schemas and `docs/wire.md` (defined once, in
+/// [`skelfilt::io::wire::C_HEADER`]).
+pub const C_HEADER: &str = layout::C_HEADER;
+
+// The `#[repr(C)]` structures above are the byte layout that `skelfilt::io::wire` documents and decodes (MCAP
+// files are read there): sizes, alignment and every field offset must agree.
+const _: () = {
+    assert!(size_of::<RawFrame>() == layout::raw::SIZE && align_of::<RawFrame>() == layout::ALIGN);
+    assert!(offset_of!(RawFrame, stream_id) == layout::raw::STREAM_ID);
+    assert!(offset_of!(RawFrame, point_count) == layout::raw::POINT_COUNT);
+    assert!(offset_of!(RawFrame, seq) == layout::raw::SEQ);
+    assert!(offset_of!(RawFrame, t_ns) == layout::raw::T_NS);
+    assert!(offset_of!(RawFrame, xyz) == layout::raw::XYZ);
+    assert!(offset_of!(RawFrame, confidence) == layout::raw::CONFIDENCE);
+    assert!(
+        size_of::<RefinedFrame>() == layout::refined::SIZE && align_of::<RefinedFrame>() == layout::ALIGN
+    );
+    assert!(offset_of!(RefinedFrame, stream_id) == layout::refined::STREAM_ID);
+    assert!(offset_of!(RefinedFrame, point_count) == layout::refined::POINT_COUNT);
+    assert!(offset_of!(RefinedFrame, seq) == layout::refined::SEQ);
+    assert!(offset_of!(RefinedFrame, t_ns) == layout::refined::T_NS);
+    assert!(offset_of!(RefinedFrame, processing_ns) == layout::refined::PROCESSING_NS);
+    assert!(offset_of!(RefinedFrame, daemon_seq) == layout::refined::DAEMON_SEQ);
+    assert!(offset_of!(RefinedFrame, xyz) == layout::refined::XYZ);
+    assert!(offset_of!(RefinedFrame, confidence) == layout::refined::CONFIDENCE);
+    assert!(offset_of!(RefinedFrame, provenance) == layout::refined::PROVENANCE);
+};

@@ -226,3 +226,40 @@ fn refine_errors_name_what_is_wrong() {
     let out = skelfilt(&["refine", trc.to_str().unwrap(), "-o", "y.trc", "--preset", "nope"]);
     assert!(text(&out.stderr).contains("pose2sim"));
 }
+
+#[test]
+fn refine_writes_c3d_holding_the_same_result_as_trc() {
+    let trc = shared_trc();
+    let dir = scratch("c3d");
+    let run = |out: &Path| {
+        let o = skelfilt(&[
+            "refine",
+            trc.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--preset",
+            "pose2sim",
+        ]);
+        assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+    };
+    let (c3d_path, trc_path) = (dir.join("refined.c3d"), dir.join("refined.trc"));
+    run(&c3d_path);
+    run(&trc_path);
+    let keep_zeros = skelfilt::io::C3dOptions {
+        zero_is_missing: false,
+        ..skelfilt::io::C3dOptions::default()
+    };
+    let c3d = skelfilt::io::read_c3d_with(&c3d_path, &keep_zeros).unwrap();
+    let reference = skelfilt::io::read(&trc_path).unwrap();
+    assert_eq!(c3d.names(), reference.names());
+    assert_eq!(c3d.frames(), reference.frames());
+    assert_eq!(c3d.units(), reference.units());
+    for (a, b) in c3d.positions().iter().zip(reference.positions()) {
+        #[expect(clippy::cast_possible_truncation, reason = "C3D stores f32")]
+        let b32 = f64::from(*b as f32);
+        assert!(
+            a.to_bits() == b32.to_bits() || (a.is_nan() && b.is_nan()),
+            "{a} vs {b}"
+        );
+    }
+}

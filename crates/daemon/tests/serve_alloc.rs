@@ -1,17 +1,50 @@
 //! The daemon's hot path does not allocate: once a stream's layout is fixed, checking, refining and
 //! rejecting frames uses only the buffers made on its first frame (counted with a counting allocator).
+//!
+//! A whole turn of the serve loop (receive, refine, publish, notify, wait on the input event) adds exactly
+//! one allocation per published refined frame, and it is iceoryx2's: in 0.10 every loaned sample gets an
+//! `Rc` of shared chunk state (`ChunkMutSharedState::new`, 48 bytes on x86-64), freed when the sample is
+//! sent. The test pins that down: allocations during the daemon's turns equal the refined frames it
+//! published, and the bytes live afterwards equal the bytes live before (no growth).
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::cell::Cell;
 use std::time::Instant;
 
-use skelfilt_daemon::serve::{DaemonConfig, pipeline_factory};
+use skelfilt_daemon::serve::{
+    DaemonConfig, Server, Step, create_node, open_event_service, open_raw_service, open_refined_service,
+    pipeline_factory,
+};
 use skelfilt_daemon::streams::StreamTable;
 use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+// Per thread: the test harness's own threads (result printing, other tests) allocate concurrently.
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    static LIVE_BYTES: Cell<i64> = const { Cell::new(0) };
+}
+
+/// Allocations (and reallocations) made so far by this thread.
+fn allocations() -> u64 {
+    ALLOCATIONS.with(Cell::get)
+}
+
+/// Bytes allocated minus bytes freed so far by this thread.
+fn live_bytes() -> i64 {
+    LIVE_BYTES.with(Cell::get)
+}
+
+fn count(bytes: i64, allocations: u64) {
+    // `try_with`: never fails for these const, destructor-free thread locals, but must not panic here.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + allocations));
+    let _ = LIVE_BYTES.try_with(|c| c.set(c.get() + bytes));
+}
+
+fn signed(n: usize) -> i64 {
+    i64::try_from(n).unwrap_or(i64::MAX)
+}
 
 #[expect(
     unsafe_code,
@@ -20,16 +53,17 @@ static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 // SAFETY: every call forwards to `System` with the caller's arguments unchanged.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count(signed(layout.size()), 1);
         // SAFETY: forwarded contract.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        count(-signed(layout.size()), 0);
         // SAFETY: forwarded contract.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count(signed(new_size) - signed(layout.size()), 1);
         // SAFETY: forwarded contract.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -67,7 +101,7 @@ fn processing_frames_of_known_streams_does_not_allocate() {
     for s in 0..4 {
         table.process(&frame(s, 0), now, &mut out).expect("first frame");
     }
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     assert!(
         before > 0,
         "the counting allocator is in use (building the streams allocated)"
@@ -80,8 +114,102 @@ fn processing_frames_of_known_streams_does_not_allocate() {
         bad.xyz[0] = f32::INFINITY;
         assert!(table.process(&bad, now, &mut out).is_err());
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert_eq!(after - before, 0, "hot path allocated {} times", after - before);
     assert_eq!(table.totals().frames_out, 4 * 200);
     assert_eq!(table.totals().rejected.iter().sum::<u64>(), 199);
+}
+
+#[test]
+fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
+    let text = "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000000\n";
+    let config = DaemonConfig::parse(text, std::path::Path::new("test"))
+        .expect("config")
+        .with_prefix(&format!("skelfilt_alloc_{}/", std::process::id()));
+    let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
+
+    let node = create_node("skelfilt-alloc-client").expect("node");
+    let publisher = open_raw_service(&node, &config)
+        .expect("raw")
+        .publisher_builder()
+        .create()
+        .expect("publisher");
+    let notifier = open_event_service(&node, &config, &config.services.input)
+        .expect("raw event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
+    let subscriber = open_refined_service(&node, &config)
+        .expect("refined")
+        .subscriber_builder()
+        .buffer_size(64)
+        .create()
+        .expect("subscriber");
+    let listener = open_event_service(&node, &config, &config.services.output)
+        .expect("refined event")
+        .listener_builder()
+        .create()
+        .expect("listener");
+
+    // One round: four streams publish, notify once, the daemon takes one turn (woken by the
+    // notification, so it does not sleep the 1 s fallback cycle), the client reads the refined frames.
+    // Returns (frames the daemon received, notifications the client got, refined frames the client read,
+    // allocations during the daemon's turn).
+    let mut round = |k: u64| -> (usize, u64, u64, u64) {
+        for s in 0..4 {
+            publisher.send_copy(frame(s, k)).expect("send");
+        }
+        notifier.notify().expect("notify");
+        let before = allocations();
+        let Step::Running(received) = server.run_once() else {
+            panic!("no signal was sent, the loop must keep running");
+        };
+        let allocations = allocations() - before;
+        let notifications = listener.try_wait(|_| {}).expect("listener");
+        let mut refined = 0;
+        while let Some(sample) = subscriber.receive().expect("receive") {
+            assert_eq!(sample.payload().seq, k);
+            refined += 1;
+        }
+        (received, notifications, refined, allocations)
+    };
+    for k in 0..5 {
+        let (received, notifications, refined, _) = round(k);
+        assert_eq!(
+            (received, notifications, refined),
+            (4, 1, 4),
+            "warm-up round {k}: streams built, ports connected"
+        );
+    }
+    let live_before = live_bytes();
+    let mut allocations = 0;
+    for k in 5..300 {
+        let (received, notifications, refined, a) = round(k);
+        assert_eq!((received, notifications, refined), (4, 1, 4), "round {k}");
+        allocations += a;
+    }
+    let live_after = live_bytes();
+    assert_eq!(
+        allocations,
+        295 * 4,
+        "the daemon's turns allocated {allocations} times for {} refined frames: only iceoryx2's \
+         one Rc per loaned sample is expected",
+        295 * 4
+    );
+    assert_eq!(
+        live_after,
+        live_before,
+        "memory grew by {} bytes",
+        live_after - live_before
+    );
+    let summary = server.summary();
+    assert_eq!(
+        (summary.frames_in, summary.frames_out, summary.rejected),
+        (1200, 1200, 0)
+    );
+    assert_eq!(
+        summary.wakeups_notified, 300,
+        "every turn was woken by the notification"
+    );
+    assert_eq!(summary.wakeups_timeout, 0);
 }

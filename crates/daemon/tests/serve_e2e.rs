@@ -7,11 +7,13 @@ use std::io::Write as _;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use skelfilt_daemon::serve::{
-    DaemonConfig, PubSub, create_node, open_raw_service, open_refined_service, pipeline_factory,
+    DaemonConfig, PubSub, create_node, open_event_service, open_raw_service, open_refined_service,
+    pipeline_factory,
 };
 use skelfilt_daemon::stats::read_stats;
 use skelfilt_daemon::streams::{FrameRefiner, MIN_CONFIDENCE, RefinerFactory, Reject};
@@ -150,6 +152,16 @@ impl Client {
         self.raw.publisher_builder().create().expect("publisher")
     }
 
+    /// A notifier on the raw event service: wakes the daemon at once (without it the daemon finds the
+    /// frames at the end of its fallback cycle).
+    fn notifier(&self, config: &DaemonConfig) -> Notifier<ipc::Service> {
+        open_event_service(&self.node, config, &config.services.input)
+            .expect("raw event service")
+            .notifier_builder()
+            .create()
+            .expect("notifier")
+    }
+
     fn subscriber(&self, buffer: usize) -> Subscriber<ipc::Service, RefinedFrame, ()> {
         self.refined
             .subscriber_builder()
@@ -259,12 +271,16 @@ fn refined_frames_equal_offline_refinement_bit_for_bit() {
     let client = Client::new(&daemon.config);
     let sub = client.subscriber(256);
     let publisher = client.publisher();
+    // This publisher notifies the daemon (event-driven path); the other tests' publishers do not
+    // (fallback-cycle path), like a plain iceoryx2 or Python publisher.
+    let notifier = client.notifier(&daemon.config);
     let a: Vec<_> = (0..150).map(|k| frame(1, 17, k)).collect();
     let b: Vec<_> = (0..150).map(|k| frame(2, 33, k)).collect();
     let mut got = Vec::new();
     for (k, (fa, fb)) in a.iter().zip(&b).enumerate() {
         publisher.send_copy(*fa).expect("send");
         publisher.send_copy(*fb).expect("send");
+        notifier.notify().expect("notify");
         if k % 50 == 49 {
             // Read in rounds of 100 frames: the subscriber buffer holds 256.
             got.extend(client.collect(&sub, 100));
@@ -289,6 +305,7 @@ fn sixteen_streams_at_once() {
     let client = Client::new(&daemon.config);
     let sub = client.subscriber(256);
     let publisher = client.publisher();
+    let notifier = client.notifier(&daemon.config);
     let streams: Vec<Vec<RawFrame>> = (0..16)
         .map(|s| (0..60).map(|k| frame(100 + s, 25, k)).collect())
         .collect();
@@ -297,6 +314,7 @@ fn sixteen_streams_at_once() {
         for s in &streams {
             publisher.send_copy(s[k]).expect("send");
         }
+        notifier.notify().expect("notify");
         // 16 frames per round: well inside the 256-frame buffer as long as we keep reading.
         got.extend(client.collect(&sub, 16));
     }

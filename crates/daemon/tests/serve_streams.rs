@@ -116,3 +116,33 @@ fn sequence_gaps_are_counted() {
     }
     assert_eq!(t.totals().seq_gaps, 2 + 3);
 }
+
+#[test]
+fn fallback_cycle_is_validated() {
+    let p = std::path::Path::new("test.toml");
+    let err = DaemonConfig::parse("[serve]\nfallback_cycle_us = 0\n", p).expect_err("zero cycle");
+    assert!(err.to_string().contains("serve.fallback_cycle_us"), "{err}");
+    let c = DaemonConfig::parse("[serve]\nfallback_cycle_us = 50\n", p).expect("50 us");
+    assert_eq!(c.serve.fallback_cycle_us, 50);
+    assert_eq!(DaemonConfig::default().serve.fallback_cycle_us, 1000);
+}
+
+#[test]
+fn cpu_time_of_reads_proc_stat() {
+    let start = skelfilt_daemon::stats::cpu_time_of("self").expect("/proc/self/stat parses");
+    let pid = std::process::id().to_string();
+    assert!(skelfilt_daemon::stats::cpu_time_of(&pid).is_some_and(|t| t >= start));
+    assert!(
+        skelfilt_daemon::stats::cpu_time_of("0").is_none(),
+        "no process 0 in /proc"
+    );
+    // Spin until the kernel has charged at least two clock ticks (bounded, not a timing assertion).
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut x = 0_u64;
+    while skelfilt_daemon::stats::cpu_time_of("self").expect("parses") < start + Duration::from_millis(20) {
+        assert!(Instant::now() < deadline, "CPU time never advanced");
+        for i in 0..100_000 {
+            x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
+        }
+    }
+}

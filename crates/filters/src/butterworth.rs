@@ -45,7 +45,10 @@
 
 #[cfg(doc)]
 use crate::FrameClock;
-use crate::{GapPolicy, GapState, ParamError, Provenance, Sample, ScalarFilter};
+#[cfg(doc)]
+use crate::Provenance;
+use crate::grid::{GridCore, GridDriver};
+use crate::{GapPolicy, ParamError, Sample, ScalarFilter};
 
 /// Most second-order sections a [`SosCoefficients`] holds (order 8).
 pub const MAX_SECTIONS: usize = 4;
@@ -598,12 +601,36 @@ impl FrameGrid {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ButterworthSos {
     params: ButterworthParams,
+    core: SosCore,
+    driver: GridDriver,
+}
+
+/// The cascade of a [`ButterworthSos`], apart from time and gaps: sections, state, and whether it started.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SosCore {
     coeffs: SosCoefficients,
     state: SosState,
     primed: bool,
-    gap: GapState,
-    grid: FrameGrid,
-    last: Sample,
+}
+
+impl GridCore for SosCore {
+    #[inline]
+    fn run(&mut self, x: f64) -> f64 {
+        if !self.primed {
+            self.state = SosState::steady(&self.coeffs, x);
+            self.primed = true;
+        }
+        self.coeffs.step(&mut self.state, x)
+    }
+
+    fn reset_state(&mut self) {
+        self.state = SosState::zero();
+        self.primed = false;
+    }
+
+    fn primed(&self) -> bool {
+        self.primed
+    }
 }
 
 impl ButterworthSos {
@@ -611,12 +638,12 @@ impl ButterworthSos {
     pub fn new(params: ButterworthParams) -> Self {
         Self {
             params,
-            coeffs: params.coefficients(),
-            state: SosState::zero(),
-            primed: false,
-            gap: GapState::new(),
-            grid: FrameGrid::new(params.fs_hz),
-            last: Sample::MISSING,
+            core: SosCore {
+                coeffs: params.coefficients(),
+                state: SosState::zero(),
+                primed: false,
+            },
+            driver: GridDriver::new(params.fs_hz, params.gap),
         }
     }
 
@@ -627,7 +654,7 @@ impl ButterworthSos {
 
     /// The designed sections.
     pub const fn coefficients(&self) -> &SosCoefficients {
-        &self.coeffs
+        &self.core.coeffs
     }
 
     /// Runs one finite sample through the cascade, ignoring time and gaps (`biquad-rs` style). The first call
@@ -635,79 +662,36 @@ impl ButterworthSos {
     /// over a slice equals `sosfilt(sos, x, zi=sosfilt_zi(sos) * x[0])`.
     #[inline]
     pub fn run(&mut self, x: f64) -> f64 {
-        if !self.primed {
-            self.state = SosState::steady(&self.coeffs, x);
-            self.primed = true;
-        }
-        self.coeffs.step(&mut self.state, x)
+        self.core.run(x)
     }
 
     /// Clears the cascade state (the next sample starts in steady state); time and gap tracking are kept.
     pub fn reset_state(&mut self) {
-        self.state = SosState::zero();
-        self.primed = false;
+        self.core.reset_state();
     }
 
     /// Timestamp steps off the nominal grid by more than [`GRID_TOLERANCE`] of a period (filtered as one step).
     pub const fn off_grid_steps(&self) -> u64 {
-        self.grid.off_grid()
+        self.driver.grid().off_grid()
     }
 
     /// Frames inferred as dropped from the timestamps (bridged like missing samples).
     pub const fn dropped_frames(&self) -> u64 {
-        self.grid.dropped()
-    }
-
-    /// One missing frame: bridge it or give up. Returns `false` once the gap is too long.
-    fn bridge(&mut self) -> bool {
-        if !self.primed {
-            self.last = Sample::MISSING;
-            return false;
-        }
-        if self.gap.missing(self.params.gap) {
-            let y = self.coeffs.step(&mut self.state, self.last.value);
-            self.last = Sample::new(y, Provenance::Predicted);
-            true
-        } else {
-            self.reset_state();
-            self.last = Sample::MISSING;
-            false
-        }
+        self.driver.grid().dropped()
     }
 }
 
 impl ScalarFilter for ButterworthSos {
     #[inline]
     fn step(&mut self, t_ns: i64, x: f64) -> Sample {
-        match self.grid.advance(t_ns) {
-            GridStep::Stale => return self.last,
-            GridStep::First => {}
-            GridStep::Advance { skipped } => {
-                for _ in 0..skipped {
-                    if !self.bridge() {
-                        break;
-                    }
-                }
-            }
-        }
-        if x.is_finite() {
-            self.gap.measured();
-            let y = self.run(x);
-            self.last = Sample::new(y, Provenance::Filtered);
-        } else {
-            self.bridge();
-        }
-        self.last
+        self.driver.step(&mut self.core, t_ns, x)
     }
 
     fn reset(&mut self) {
-        self.reset_state();
-        self.gap = GapState::new();
-        self.grid.reset();
-        self.last = Sample::MISSING;
+        self.driver.reset(&mut self.core);
     }
 
     fn stale_timestamps(&self) -> u64 {
-        self.grid.stale()
+        self.driver.grid().stale()
     }
 }

@@ -32,6 +32,7 @@ pub mod butterworth;
 mod common;
 pub mod constraints;
 mod error;
+mod grid;
 pub mod hampel;
 pub mod kalman;
 pub mod particle;

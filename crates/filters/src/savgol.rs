@@ -20,8 +20,10 @@
 //! ```
 //! with `t` scaled to `[-1, 1]` (the derivative rescaled accordingly).
 
-use crate::butterworth::{FrameGrid, GridStep};
-use crate::{GapPolicy, GapState, ParamError, Provenance, Sample, ScalarFilter};
+use crate::grid::{GridCore, GridDriver};
+#[cfg(doc)]
+use crate::{FrameGrid, Provenance};
+use crate::{GapPolicy, ParamError, Sample, ScalarFilter};
 
 /// Longest window of the causal [`SavitzkyGolay`] filter.
 pub const MAX_WINDOW: usize = 64;
@@ -231,40 +233,25 @@ impl SavitzkyGolayParams {
 ///   grid are filtered as one grid step and counted in [`SavitzkyGolay::off_grid_steps`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SavitzkyGolay {
+    core: SavgolWindow,
+    driver: GridDriver,
+}
+
+/// The window of a [`SavitzkyGolay`], apart from time and gaps: weights, the last `W` samples, and whether
+/// it started.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SavgolWindow {
     params: SavitzkyGolayParams,
     /// Each sample is written twice (`head` and `head + W`), so the last `W` samples are always the contiguous
     /// slice `buf[head + 1..head + 1 + W]`, oldest first.
     buf: [f64; 2 * MAX_WINDOW],
     head: usize,
     primed: bool,
-    gap: GapState,
-    grid: FrameGrid,
-    last: Sample,
 }
 
-impl SavitzkyGolay {
-    /// A filter with `params`.
-    pub fn new(params: SavitzkyGolayParams) -> Self {
-        Self {
-            params,
-            buf: [0.0; 2 * MAX_WINDOW],
-            head: 0,
-            primed: false,
-            gap: GapState::new(),
-            grid: FrameGrid::new(params.fs_hz),
-            last: Sample::MISSING,
-        }
-    }
-
-    /// The parameters.
-    pub const fn params(&self) -> &SavitzkyGolayParams {
-        &self.params
-    }
-
-    /// Pushes one finite sample and returns the fit at it, ignoring time and gaps (`biquad-rs` style). The
-    /// first call after construction or [`SavitzkyGolay::reset_state`] fills the window with `x`.
+impl GridCore for SavgolWindow {
     #[inline]
-    pub fn run(&mut self, x: f64) -> f64 {
+    fn run(&mut self, x: f64) -> f64 {
         let w = self.params.window;
         if !self.primed {
             self.buf[..2 * w].fill(x);
@@ -281,70 +268,68 @@ impl SavitzkyGolay {
         )
     }
 
+    fn reset_state(&mut self) {
+        self.primed = false;
+    }
+
+    fn primed(&self) -> bool {
+        self.primed
+    }
+}
+
+impl SavitzkyGolay {
+    /// A filter with `params`.
+    pub fn new(params: SavitzkyGolayParams) -> Self {
+        Self {
+            core: SavgolWindow {
+                params,
+                buf: [0.0; 2 * MAX_WINDOW],
+                head: 0,
+                primed: false,
+            },
+            driver: GridDriver::new(params.fs_hz, params.gap),
+        }
+    }
+
+    /// The parameters.
+    pub const fn params(&self) -> &SavitzkyGolayParams {
+        &self.core.params
+    }
+
+    /// Pushes one finite sample and returns the fit at it, ignoring time and gaps (`biquad-rs` style). The
+    /// first call after construction or [`SavitzkyGolay::reset_state`] fills the window with `x`.
+    #[inline]
+    pub fn run(&mut self, x: f64) -> f64 {
+        self.core.run(x)
+    }
+
     /// Clears the window (the next sample fills it); time and gap tracking are kept.
     pub fn reset_state(&mut self) {
-        self.primed = false;
+        self.core.reset_state();
     }
 
     /// Timestamp steps off the nominal grid by more than [`crate::GRID_TOLERANCE`] of a period.
     pub const fn off_grid_steps(&self) -> u64 {
-        self.grid.off_grid()
+        self.driver.grid().off_grid()
     }
 
     /// Frames inferred as dropped from the timestamps (bridged like missing samples).
     pub const fn dropped_frames(&self) -> u64 {
-        self.grid.dropped()
-    }
-
-    fn bridge(&mut self) -> bool {
-        if !self.primed {
-            self.last = Sample::MISSING;
-            return false;
-        }
-        if self.gap.missing(self.params.gap) {
-            let y = self.run(self.last.value);
-            self.last = Sample::new(y, Provenance::Predicted);
-            true
-        } else {
-            self.reset_state();
-            self.last = Sample::MISSING;
-            false
-        }
+        self.driver.grid().dropped()
     }
 }
 
 impl ScalarFilter for SavitzkyGolay {
     #[inline]
     fn step(&mut self, t_ns: i64, x: f64) -> Sample {
-        match self.grid.advance(t_ns) {
-            GridStep::Stale => return self.last,
-            GridStep::First => {}
-            GridStep::Advance { skipped } => {
-                for _ in 0..skipped {
-                    if !self.bridge() {
-                        break;
-                    }
-                }
-            }
-        }
-        if x.is_finite() {
-            self.gap.measured();
-            let y = self.run(x);
-            self.last = Sample::new(y, Provenance::Filtered);
-        } else {
-            self.bridge();
-        }
-        self.last
+        self.driver.step(&mut self.core, t_ns, x)
     }
 
     fn reset(&mut self) {
-        self.reset_state();
-        self.gap = GapState::new();
-        self.grid.reset();
-        self.last = Sample::MISSING;
+        self.driver.reset(&mut self.core);
     }
 
     fn stale_timestamps(&self) -> u64 {
-        self.grid.stale()
+        self.driver.grid().stale()
     }
 }

@@ -2,45 +2,15 @@
 //! bank over 31 points (93 channels, or 31 points for the point filter), with gaps, stale timestamps and a
 //! variable frame rate, under a counting global allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use skelfilt_filters::{
     DistanceMode, Ema, EmaParams, GapPolicy, Holt, HoltParams, OneEuro, OneEuroParams, Provenance,
     RelativeVelocity, RelativeVelocityParams, ScalarFilter, Sma, SmaParams, VecBank, VecPointBank, Wma,
     WmaParams, object_scale_xy, step_frame_scaled,
 };
 
-struct Counting;
+mod common;
 
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-#[expect(
-    unsafe_code,
-    reason = "a global allocator must implement the unsafe GlobalAlloc trait"
-)]
-// SAFETY: forwards every call unchanged to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use common::alloc::allocations;
 
 const POINTS: usize = 31;
 const CHANNELS: usize = 3 * POINTS;
@@ -80,14 +50,14 @@ fn run_bank<F: ScalarFilter>(name: &str, bank: &mut VecBank<F>, inputs: &[Vec<f6
     let mut out = vec![0.0; CHANNELS];
     let mut flags = vec![Provenance::Missing; CHANNELS];
     let mut seen = [0_u64; 6];
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for i in 0..FRAMES {
         bank.step_frame(timestamp(i), &inputs[i % DISTINCT], &mut out, &mut flags);
         for f in &flags {
             seen[usize::from(f.code())] += 1;
         }
     }
-    let allocated = ALLOCATIONS.load(Ordering::SeqCst) - before;
+    let allocated = allocations() - before;
     assert!(out.iter().any(|v| v.is_finite()), "{name}: no output");
     for flag in [
         Provenance::Measured,
@@ -142,20 +112,20 @@ fn no_allocation_after_construction() {
     let mut flags = vec![Provenance::Missing; CHANNELS];
     oe.reset();
     rvb.reset();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for i in 0..FRAMES {
         let x = &inputs[i % DISTINCT];
         let s = 1.0 / object_scale_xy(x).unwrap_or(1.0);
         step_frame_scaled(&mut oe, timestamp(i), s, x, &mut out, &mut flags);
         step_frame_scaled(&mut rvb, timestamp(i), s, x, &mut out, &mut flags);
     }
-    results.push(("scaled", ALLOCATIONS.load(Ordering::SeqCst) - before));
+    results.push(("scaled", allocations() - before));
 
     // Holt is a point filter: 31 points.
     let mut holt = VecPointBank::uniform(POINTS, &Holt::new(HoltParams::kinect().with_gap(gap)));
     let conf: Vec<f64> = (0..POINTS).map(|p| if p % 3 == 0 { 0.3 } else { 0.9 }).collect();
     let mut seen_predicted = false;
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     for i in 0..FRAMES {
         holt.step_frame(
             timestamp(i),
@@ -166,7 +136,7 @@ fn no_allocation_after_construction() {
         );
         seen_predicted |= flags.contains(&Provenance::Predicted);
     }
-    results.push(("holt", ALLOCATIONS.load(Ordering::SeqCst) - before));
+    results.push(("holt", allocations() - before));
     assert!(seen_predicted);
     assert!(holt.stale_timestamps() > 0);
 
@@ -174,8 +144,8 @@ fn no_allocation_after_construction() {
         assert_eq!(*n, 0, "{name}: {n} allocations in {FRAMES} frames");
     }
     // The counter itself works: a Vec allocates.
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let before = allocations();
     let v = std::hint::black_box(vec![1_u8; 16]);
-    assert!(ALLOCATIONS.load(Ordering::SeqCst) > before);
+    assert!(allocations() > before);
     drop(v);
 }

@@ -1,50 +1,14 @@
 //! The hot paths of the Butterworth and Savitzky-Golay filters never allocate: 100 000 frames through 31-point
 //! banks (93 channels), with gaps, dropped frames and stale timestamps mixed in, under a counting allocator.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use skelfilt_filters::{
     Bank, ButterworthParams, ButterworthSos, Provenance, SavitzkyGolay, SavitzkyGolayParams, ScalarFilter,
     VecBank,
 };
 
-thread_local! {
-    /// Allocations made by this thread (per thread, so the test harness's own threads do not count).
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
+mod common;
 
-struct Counting;
-
-#[expect(
-    unsafe_code,
-    reason = "a global allocator must implement the unsafe GlobalAlloc trait"
-)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
+use common::alloc::allocations;
 
 const POINTS: usize = 31;
 const FRAMES: usize = 100_000;

@@ -6,55 +6,14 @@
 //!
 //! Only allocations made by the test's own thread are counted (the test harness may allocate on its thread).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use skelfilt_filters::kalman::{Ekf, KalmanParams, MerweParams, SegmentCv, Tobit, TobitParams, Ukf, Update};
 use skelfilt_filters::{
     GapPolicy, ParticleCv, ParticleParams, PointBank, PointFilter, Provenance, VecPointBank,
 };
 
-struct Counting;
+mod common;
 
-thread_local! {
-    // Const-initialised: reading them never allocates, so the allocator may use them.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-fn record() {
-    // `try_with`: the slot may be gone while a thread is being torn down.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-#[expect(
-    unsafe_code,
-    reason = "a global allocator must implement the unsafe GlobalAlloc trait"
-)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        record();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was allocated by `System` with this layout.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        record();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use common::alloc::allocations;
 
 const POINTS: usize = 31;
 const FRAMES: usize = if cfg!(debug_assertions) { 1_000 } else { 100_000 };
@@ -94,7 +53,7 @@ fn count<F: PointFilter + Clone>(filter: &F) -> (usize, [usize; 6]) {
         kinds[flags[3].code() as usize] += 1;
         kinds[flags[30].code() as usize] += 1;
     }
-    let allocated = allocations() - before;
+    let allocated = usize::try_from(allocations() - before).unwrap();
     assert_eq!(bank.stale_timestamps(), POINTS as u64, "one stale frame");
     (allocated, kinds)
 }
@@ -167,7 +126,7 @@ fn stepping_ekf_and_ukf_does_not_allocate() {
             missing += 1;
         }
     }
-    let allocated = allocations() - before;
+    let allocated = usize::try_from(allocations() - before).unwrap();
     assert_eq!(
         allocated, 0,
         "{allocated} allocations in {FRAMES} EKF + UKF steps"

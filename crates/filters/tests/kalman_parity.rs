@@ -125,7 +125,7 @@ fn rts_parity<const N: usize>(name: &str) {
         for i in 0..N {
             for j in 0..N {
                 close(
-                    out.covariances[k][(i, j)],
+                    out.covariances[k][0][(i, j)],
                     num(&case.params["rts_P"][k][i][j]),
                     &format!("{name} RTS frame {k} P[{i}][{j}]"),
                 );

@@ -41,9 +41,12 @@
 //! # Ok::<(), skelfilt_lowrank::LowRankError>(())
 //! ```
 
+mod centred;
 mod dictionary;
+mod dictionary_model;
 mod error;
 pub mod hankel;
+mod lowdim_kalman;
 mod mask;
 mod method;
 mod nnmf;
@@ -55,9 +58,17 @@ mod svd;
 mod svt;
 mod tsvd;
 
+pub use centred::Centred;
 pub use dictionary::{Dictionary, DictionaryLoadError, KsvdParams, OmpWorkspace};
+pub use dictionary_model::{
+    DICTIONARY_FORMAT, DictionaryFilter, DictionaryModel, DictionaryModelLoadError, DictionaryModelParams,
+};
 pub use error::LowRankError;
 pub use faer::{Mat, MatMut, MatRef, Par};
+pub use lowdim_kalman::{
+    Components, LOWDIM_FORMAT, LowDimFilterParams, LowDimKalman, LowDimLoadError, LowDimModel, LowDimParams,
+    LowDimStep,
+};
 pub use mask::Mask;
 pub use method::{Solution, Stopping, Threshold, WindowMethod, seed_row};
 pub use nnmf::{NNMF_EPSILON, NnmfParams, NnmfWorkspace, nnmf};
@@ -69,6 +80,6 @@ pub use streaming::{StepInfo, Streaming, StreamingParams};
 pub use svd::SvdAlgorithm;
 pub use svt::{Completion, SvtParams, SvtWorkspace, svt_complete};
 pub use tsvd::{
-    RankRule, TsvdOutput, TsvdParams, TsvdWorkspace, gavish_donoho_omega, gavish_donoho_threshold,
-    tsvd_denoise,
+    RankRule, TsvdOutput, TsvdParams, TsvdWorkspace, gavish_donoho_omega, gavish_donoho_soft_threshold,
+    gavish_donoho_threshold, tsvd_denoise,
 };

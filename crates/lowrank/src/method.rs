@@ -1,5 +1,6 @@
 //! What every windowed method shares: stopping rules, the solve report and the [`WindowMethod`] trait.
 
+use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef};
 
 use crate::error::check;
@@ -47,21 +48,33 @@ pub enum Threshold {
     /// A fraction of the Frobenius norm of the observed data, `f * ||P_Omega(X)||_F`; scale-free, so the same
     /// value works for millimetres and metres.
     Relative(f64),
+    /// This multiple of the noise level read off the singular values of the filled window by Gavish & Donoho's
+    /// estimator: the edge of the noise singular values, see [`crate::gavish_donoho_soft_threshold`]. It adapts
+    /// to the data: near zero on clean data (little shrinkage, little bias), the noise's own scale on noisy
+    /// data.
+    GavishDonoho(f64),
 }
 
 impl Threshold {
     pub(crate) fn validate(self, name: &'static str) -> Result<(), LowRankError> {
         let v = match self {
-            Self::Absolute(v) | Self::Relative(v) => v,
+            Self::Absolute(v) | Self::Relative(v) | Self::GavishDonoho(v) => v,
         };
         check(v.is_finite() && v >= 0.0, name, v, "must be finite and >= 0")
     }
 
-    pub(crate) fn resolve(self, observed_norm: f64) -> f64 {
-        match self {
+    /// The threshold in the data's units. `observed_norm` is `||P_Omega(X)||_F`; `noise_edge` computes the
+    /// Gavish-Donoho noise edge of the filled window and is called only for [`Threshold::GavishDonoho`].
+    pub(crate) fn resolve(
+        self,
+        observed_norm: f64,
+        noise_edge: impl FnOnce() -> Result<f64, LowRankError>,
+    ) -> Result<f64, LowRankError> {
+        Ok(match self {
             Self::Absolute(v) => v,
             Self::Relative(f) => f * observed_norm,
-        }
+            Self::GavishDonoho(f) => f * noise_edge()?,
+        })
     }
 }
 
@@ -207,4 +220,86 @@ pub(crate) fn norm2(a: MatRef<'_, f64>) -> f64 {
 pub(crate) fn copy(src: MatRef<'_, f64>, dst: MatMut<'_, f64>) {
     let mut dst = dst;
     dst.copy_from(src);
+}
+
+/// What one iteration of an iterative completion reports to [`iterate`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Step {
+    /// The method's stopping residual after the iteration.
+    pub residual: f64,
+    /// Rank of the estimate the iteration wrote.
+    pub rank: usize,
+    /// `true` when the method must go on even though the residual meets the tolerance (the truncated SVD raises
+    /// its rank once it has converged at the current one).
+    pub go_on: bool,
+}
+
+impl Step {
+    /// A step that stops once `residual` meets the tolerance.
+    pub(crate) const fn new(residual: f64, rank: usize) -> Self {
+        Self {
+            residual,
+            rank,
+            go_on: false,
+        }
+    }
+}
+
+/// The loop the imputation methods share (`SVDimpute` in [`crate::TsvdWorkspace`], [`crate::SoftImputeWorkspace`],
+/// [`crate::SvtWorkspace`]): runs `step(iteration, estimate)` for `iteration = 1, 2, ...` until its residual is
+/// at most `stopping.tolerance`, then, with `keep_observed`, writes the observed entries of `data` back into
+/// `estimate`. Reaching `stopping.max_iterations` first is [`LowRankError::NotConverged`] with the last residual;
+/// an error of `step` is returned at once.
+pub(crate) fn iterate(
+    stopping: Stopping,
+    keep_observed_entries: bool,
+    data: MatRef<'_, f64>,
+    mask: &Mask,
+    estimate: MatMut<'_, f64>,
+    mut step: impl FnMut(usize, MatMut<'_, f64>) -> Result<Step, LowRankError>,
+) -> Result<Solution, LowRankError> {
+    let mut estimate = estimate;
+    let mut residual = f64::INFINITY;
+    for iteration in 1..=stopping.max_iterations {
+        let s = step(iteration, estimate.rb_mut())?;
+        residual = s.residual;
+        if residual <= stopping.tolerance && !s.go_on {
+            if keep_observed_entries {
+                keep_observed(data, mask, estimate.rb_mut());
+            }
+            return Ok(Solution {
+                iterations: iteration,
+                residual,
+                rank: s.rank,
+            });
+        }
+    }
+    Err(LowRankError::NotConverged {
+        iterations: stopping.max_iterations,
+        residual,
+    })
+}
+
+/// The start of an imputation loop, warm or cold: `filled = P_Omega(data) + P_Omega^perp(start)`, where `start`
+/// is the previous solution in `estimate` (warm) or the column means of the observed entries (cold, and then
+/// `estimate = filled` too).
+///
+/// # Errors
+/// [`LowRankError::ColumnNeverObserved`] on a cold start with a column without observed entries.
+pub(crate) fn start_filled(
+    data: MatRef<'_, f64>,
+    mask: &Mask,
+    estimate: MatMut<'_, f64>,
+    filled: MatMut<'_, f64>,
+    warm: bool,
+) -> Result<(), LowRankError> {
+    let mut estimate = estimate;
+    let mut filled = filled;
+    if warm {
+        merge(data, mask, estimate.as_ref(), filled.rb_mut());
+    } else {
+        mean_fill(data, mask, filled.rb_mut())?;
+        estimate.copy_from(filled.as_ref());
+    }
+    Ok(())
 }

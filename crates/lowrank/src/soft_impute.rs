@@ -3,9 +3,10 @@
 use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
-use crate::method::{self, Solution, Stopping, Threshold, WindowMethod};
+use crate::method::{self, Solution, Step, Stopping, Threshold, WindowMethod};
 use crate::svd::{SvdAlgorithm, SvdScratch, frobenius_masked};
 use crate::svt::Completion;
+use crate::tsvd::gavish_donoho_soft_threshold;
 use crate::{LowRankError, Mask};
 
 /// Parameters of [`soft_impute`] and [`SoftImputeWorkspace`].
@@ -121,35 +122,44 @@ impl WindowMethod for SoftImputeWorkspace {
             "estimate shape mismatch"
         );
         mask.validate(data)?;
-        let lambda = self.params.lambda.resolve(frobenius_masked(data, mask));
+        let (svd, filled, previous) = (&mut self.svd, &mut self.filled, &mut self.previous);
+        let lambda = self.params.lambda.resolve(frobenius_masked(data, mask), || {
+            // The noise edge of the window as the loop first sees it: the warm start, or column means.
+            if warm {
+                method::merge(data, mask, estimate.as_ref(), filled.as_mut());
+            } else {
+                method::mean_fill(data, mask, filled.as_mut())?;
+            }
+            svd.compute(filled.as_ref())?;
+            Ok(gavish_donoho_soft_threshold(svd.values(), rows, cols))
+        })?;
         if !warm {
             estimate.fill(0.0);
         }
-        let mut residual = f64::INFINITY;
-        for iteration in 1..=self.params.stopping.max_iterations {
-            // `estimate` holds Z_old.
-            method::merge(data, mask, estimate.as_ref(), self.filled.as_mut());
-            // Keep Z_old to measure the change.
-            method::copy(estimate.as_ref(), self.previous.as_mut());
-            let rank = self.svd.shrink(self.filled.as_ref(), lambda, estimate.rb_mut())?;
-            let old = method::norm2(self.previous.as_ref());
-            let change = method::dist2(estimate.as_ref(), self.previous.as_ref());
-            residual = if old > 0.0 { change / old } else { f64::INFINITY };
-            if residual < self.params.stopping.tolerance || (old == 0.0 && change == 0.0) {
-                if self.params.keep_observed {
-                    method::keep_observed(data, mask, estimate.rb_mut());
-                }
-                return Ok(Solution {
-                    iterations: iteration,
-                    residual: if residual.is_finite() { residual } else { 0.0 },
-                    rank,
-                });
-            }
-        }
-        Err(LowRankError::NotConverged {
-            iterations: self.params.stopping.max_iterations,
-            residual,
-        })
+        method::iterate(
+            self.params.stopping,
+            self.params.keep_observed,
+            data,
+            mask,
+            estimate,
+            |_, mut estimate| {
+                // `estimate` holds Z_old.
+                method::merge(data, mask, estimate.as_ref(), filled.as_mut());
+                // Keep Z_old to measure the change.
+                method::copy(estimate.as_ref(), previous.as_mut());
+                let rank = svd.shrink(filled.as_ref(), lambda, estimate.rb_mut())?;
+                let old = method::norm2(previous.as_ref());
+                let change = method::dist2(estimate.as_ref(), previous.as_ref());
+                let residual = if old > 0.0 {
+                    change / old
+                } else if change == 0.0 {
+                    0.0
+                } else {
+                    f64::INFINITY
+                };
+                Ok(Step::new(residual, rank))
+            },
+        )
     }
 
     fn keeps_observed(&self) -> bool {

@@ -4,8 +4,9 @@ use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::error::check;
-use crate::method::{self, Solution, Stopping, Threshold, WindowMethod};
+use crate::method::{self, Solution, Step, Stopping, Threshold, WindowMethod};
 use crate::svd::{SvdAlgorithm, SvdScratch, frobenius_masked};
+use crate::tsvd::gavish_donoho_soft_threshold;
 use crate::{LowRankError, Mask};
 
 /// Parameters of [`svt_complete`] and [`SvtWorkspace`].
@@ -141,10 +142,23 @@ impl WindowMethod for SvtWorkspace {
         );
         mask.validate(data)?;
         let observed_norm = frobenius_masked(data, mask);
-        let tau = self
-            .params
-            .tau
-            .map_or(5.0 * ((rows * cols) as f64).sqrt(), |t| t.resolve(observed_norm));
+        let tau = match self.params.tau {
+            None => 5.0 * ((rows * cols) as f64).sqrt(),
+            Some(t) => {
+                let svd = &mut self.svd;
+                let mut start = estimate.rb_mut();
+                t.resolve(observed_norm, || {
+                    // The noise edge of the window filled with the warm start or the column means.
+                    if warm {
+                        method::keep_observed(data, mask, start.rb_mut());
+                    } else {
+                        method::mean_fill(data, mask, start.rb_mut())?;
+                    }
+                    svd.compute(start.as_ref())?;
+                    Ok(gavish_donoho_soft_threshold(svd.values(), rows, cols))
+                })?
+            }
+        };
         let delta = self
             .params
             .step
@@ -181,41 +195,37 @@ impl WindowMethod for SvtWorkspace {
                 }
             }
         }
-        let mut residual = f64::INFINITY;
-        for iteration in 1..=self.params.stopping.max_iterations {
-            let rank = self.svd.shrink(self.y.as_ref(), tau, estimate.rb_mut())?;
-            let mut sum = 0.0;
-            for j in 0..cols {
-                for i in 0..rows {
-                    if mask.get(i, j) {
-                        let r = data[(i, j)] - estimate[(i, j)];
-                        sum += r * r;
+        let (svd, y) = (&mut self.svd, &mut self.y);
+        method::iterate(
+            self.params.stopping,
+            self.params.keep_observed,
+            data,
+            mask,
+            estimate,
+            |iteration, mut estimate| {
+                if iteration > 1 {
+                    // Y^k = Y^{k-1} + delta P_Omega(M - X^k), with X^k the previous iteration's estimate.
+                    for j in 0..cols {
+                        for i in 0..rows {
+                            if mask.get(i, j) {
+                                y[(i, j)] += delta * (data[(i, j)] - estimate[(i, j)]);
+                            }
+                        }
                     }
                 }
-            }
-            residual = sum.sqrt() / observed_norm;
-            if residual <= self.params.stopping.tolerance {
-                if self.params.keep_observed {
-                    method::keep_observed(data, mask, estimate.rb_mut());
-                }
-                return Ok(Solution {
-                    iterations: iteration,
-                    residual,
-                    rank,
-                });
-            }
-            for j in 0..cols {
-                for i in 0..rows {
-                    if mask.get(i, j) {
-                        self.y[(i, j)] += delta * (data[(i, j)] - estimate[(i, j)]);
+                let rank = svd.shrink(y.as_ref(), tau, estimate.rb_mut())?;
+                let mut sum = 0.0;
+                for j in 0..cols {
+                    for i in 0..rows {
+                        if mask.get(i, j) {
+                            let r = data[(i, j)] - estimate[(i, j)];
+                            sum += r * r;
+                        }
                     }
                 }
-            }
-        }
-        Err(LowRankError::NotConverged {
-            iterations: self.params.stopping.max_iterations,
-            residual,
-        })
+                Ok(Step::new(sum.sqrt() / observed_norm, rank))
+            },
+        )
     }
 
     fn seed_row(&mut self, dst: usize, src: usize, shift: usize) {

@@ -5,7 +5,7 @@ use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::error::check;
-use crate::method::{self, Solution, Stopping, WindowMethod};
+use crate::method::{self, Solution, Step, Stopping, WindowMethod};
 use crate::svd::SvdScratch;
 use crate::{LowRankError, Mask};
 
@@ -91,6 +91,28 @@ pub fn gavish_donoho_threshold(values: &[f64], rows: usize, cols: usize) -> f64 
     gavish_donoho_omega(beta) * median
 }
 
+/// The Gavish-Donoho soft threshold: the edge of the singular values of the noise of a `rows x cols` matrix in
+/// white noise of unknown level, estimated from the median singular value, which is where singular value soft
+/// thresholding (SoftImpute's `lambda`, SVT's `tau`) stops shrinking pure noise to zero and starts keeping signal.
+///
+/// ```text
+/// sigma sqrt(n) = tau_hard / lambda*(beta)                 (Gavish & Donoho 2014, eq. (11) and Theorem 1)
+/// lambda*(beta) = sqrt(2 (beta + 1) + 8 beta / (beta + 1 + sqrt(beta^2 + 14 beta + 1)))
+/// edge = sigma (sqrt(m) + sqrt(n)) = sigma sqrt(n) (1 + sqrt(beta)),   n = max(m, n), beta = min / max
+/// ```
+/// (`tau_hard` is [`gavish_donoho_threshold`]; the bulk edge `sigma (sqrt m + sqrt n)` of the noise's singular
+/// values is the Marchenko-Pastur law's, and is the soft threshold of Gavish & Donoho 2017, "Optimal shrinkage
+/// of singular values", IEEE Trans. Inf. Theory 63(4), section on soft thresholding.)
+pub fn gavish_donoho_soft_threshold(values: &[f64], rows: usize, cols: usize) -> f64 {
+    if rows == 0 || cols == 0 {
+        return 0.0;
+    }
+    let beta = rows.min(cols) as f64 / rows.max(cols) as f64;
+    let root = beta.mul_add(beta, 14.0f64.mul_add(beta, 1.0)).sqrt();
+    let lambda_star = (2.0 * (beta + 1.0) + 8.0 * beta / (beta + 1.0 + root)).sqrt();
+    gavish_donoho_threshold(values, rows, cols) * (1.0 + beta.sqrt()) / lambda_star
+}
+
 /// Parameters of [`tsvd_denoise`] and [`TsvdWorkspace`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TsvdParams {
@@ -142,10 +164,15 @@ pub struct TsvdOutput {
 ///
 /// With a complete mask this is one SVD: the best rank-`r` approximation (Eckart & Young 1936). With missing
 /// entries it iterates the hard-thresholded SVD on the filled matrix (`SVDimpute`, Troyanskaya et al. 2001,
-/// "Missing value estimation methods for DNA microarrays", Bioinformatics 17(6)), starting from column means:
+/// "Missing value estimation methods for DNA microarrays", Bioinformatics 17(6)). A cold start fills first, by
+/// SoftImpute (Mazumder, Hastie & Tibshirani 2010) at the Gavish-Donoho noise edge
+/// ([`gavish_donoho_soft_threshold`]) from column means; a warm start begins at the previous solution. The rank
+/// `r` is chosen by the rule on the first filled matrix and raised (never lowered) when, converged, the rule
+/// picks more on the completed matrix:
 ///
 /// ```text
-/// Z_0 = column means on missing entries;   Z_{k+1} = H_r(P_Omega(X) + P_Omega^perp(Z_k))
+/// cold:  Z_0 = fixed point of  Z = S_lambda(P_Omega(X) + P_Omega^perp(Z))  from column means
+/// Z_{k+1} = H_r(P_Omega(X) + P_Omega^perp(Z_k))
 /// ```
 #[derive(Debug)]
 pub struct TsvdWorkspace {
@@ -226,51 +253,84 @@ impl WindowMethod for TsvdWorkspace {
                 rank,
             });
         }
-        if warm {
-            method::merge(data, mask, estimate.as_ref(), self.filled.as_mut());
-        } else {
-            method::mean_fill(data, mask, self.filled.as_mut())?;
+        method::start_filled(data, mask, estimate.rb_mut(), self.filled.as_mut(), warm)?;
+        let (rule, stopping) = (self.params.rank, self.params.stopping);
+        let (svd, filled) = (&mut self.svd, &mut self.filled);
+        if !warm {
+            // Fill, then denoise: column means are too far from the truth for a hard threshold to start from
+            // (they look like noise, the threshold picks too low a rank, and the imputation settles on it), so
+            // a cold start first completes the matrix by SoftImpute at the Gavish-Donoho noise edge, which is
+            // convex and does not depend on its start.
+            svd.compute(filled.as_ref())?;
+            let lambda = gavish_donoho_soft_threshold(svd.values(), rows, cols);
+            method::iterate(
+                stopping,
+                false,
+                data,
+                mask,
+                estimate.rb_mut(),
+                |_, mut estimate| {
+                    let rank = svd.shrink(filled.as_ref(), lambda, estimate.rb_mut())?;
+                    Ok(Step::new(
+                        update_missing(mask, estimate.as_ref(), filled.as_mut()),
+                        rank,
+                    ))
+                },
+            )?;
         }
-        let mut residual = f64::INFINITY;
-        for iteration in 1..=self.params.stopping.max_iterations {
-            // self.filled holds P_Omega(X) + P_Omega^perp(Z_k); Z_k is its missing part.
-            self.svd.compute(self.filled.as_ref())?;
-            let rank = self.params.rank.select(self.svd.values(), rows, cols);
-            self.svd.truncate(rank, estimate.rb_mut());
-            let mut change = 0.0;
-            let mut size = 0.0;
-            for j in 0..cols {
-                for i in 0..rows {
-                    let z = estimate[(i, j)];
-                    let old = self.filled[(i, j)];
-                    if !mask.get(i, j) {
-                        change += (z - old) * (z - old);
-                        size += old * old;
-                        self.filled[(i, j)] = z;
-                    }
+        // The rank is chosen on the first filled matrix and only raised, once the imputation has converged at
+        // it, when the rule picks more on the completed matrix: re-choosing it every iteration lets it flip
+        // between two values, and the imputation then never settles.
+        let mut rank: Option<usize> = None;
+        method::iterate(
+            stopping,
+            self.params.keep_observed,
+            data,
+            mask,
+            estimate,
+            |_, mut estimate| {
+                // `filled` holds P_Omega(X) + P_Omega^perp(Z_k); Z_k is its missing part.
+                svd.compute(filled.as_ref())?;
+                let picked = rule.select(svd.values(), rows, cols);
+                let current = *rank.get_or_insert(picked);
+                svd.truncate(current, estimate.rb_mut());
+                let residual = update_missing(mask, estimate.as_ref(), filled.as_mut());
+                let go_on = residual <= stopping.tolerance && picked > current;
+                if go_on {
+                    rank = Some(picked);
                 }
-            }
-            residual = if size > 0.0 { change / size } else { change };
-            if residual < self.params.stopping.tolerance {
-                if self.params.keep_observed {
-                    method::keep_observed(data, mask, estimate.rb_mut());
-                }
-                return Ok(Solution {
-                    iterations: iteration,
+                Ok(Step {
                     residual,
-                    rank,
-                });
-            }
-        }
-        Err(LowRankError::NotConverged {
-            iterations: self.params.stopping.max_iterations,
-            residual,
-        })
+                    rank: current,
+                    go_on,
+                })
+            },
+        )
     }
 
     fn keeps_observed(&self) -> bool {
         self.params.keep_observed
     }
+}
+
+/// Copies the missing entries of `estimate` into `filled` and returns their relative change,
+/// `||Z_new - Z_old||_F^2 / ||Z_old||_F^2` over the missing entries.
+fn update_missing(mask: &Mask, estimate: MatRef<'_, f64>, filled: MatMut<'_, f64>) -> f64 {
+    let mut filled = filled;
+    let mut change = 0.0;
+    let mut size = 0.0;
+    for j in 0..estimate.ncols() {
+        for i in 0..estimate.nrows() {
+            if !mask.get(i, j) {
+                let z = estimate[(i, j)];
+                let old = filled[(i, j)];
+                change += (z - old) * (z - old);
+                size += old * old;
+                filled[(i, j)] = z;
+            }
+        }
+    }
+    if size > 0.0 { change / size } else { change }
 }
 
 /// Truncated SVD denoising of `data` (missing where `mask` is `false`); allocates its workspace.

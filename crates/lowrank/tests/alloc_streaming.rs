@@ -5,7 +5,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use skelfilt_lowrank::{
-    NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, Provenance, RankRule, RpcaParams,
+    Centred, NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, Provenance, RankRule, RpcaParams,
     RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams, SvdAlgorithm,
     SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod,
 };
@@ -140,6 +140,38 @@ fn soft_impute_push_does_not_allocate() {
         let (allocations, filled) = count::<SoftImputeWorkspace>(shape, &params);
         assert_eq!(allocations, 0, "{shape:?}");
         assert!(filled > 0);
+    }
+}
+
+#[test]
+fn centred_gavish_donoho_push_does_not_allocate() {
+    // The catalogue's windowed SoftImpute, SVT and robust PCA: column-centred, thresholds at the window's
+    // Gavish-Donoho noise edge (one more SVD per solve, into the same scratch).
+    let soft = SoftImputeParams {
+        lambda: Threshold::GavishDonoho(1.0),
+        stopping: Stopping::new(2000, 1e-7),
+        ..SoftImputeParams::default()
+    };
+    let svt = SvtParams {
+        tau: Some(Threshold::GavishDonoho(1.0)),
+        stopping: Stopping::new(5000, 1e-3),
+        keep_observed: true,
+        ..SvtParams::default()
+    };
+    let rpca = RpcaParams {
+        lambda: Some(0.03),
+        stopping: Stopping::new(1000, 1e-6),
+        ..RpcaParams::default()
+    };
+    for shape in shapes() {
+        for (name, (allocations, filled)) in [
+            ("soft_impute", count::<Centred<SoftImputeWorkspace>>(shape, &soft)),
+            ("svt", count::<Centred<SvtWorkspace>>(shape, &svt)),
+            ("rpca", count::<Centred<RpcaWorkspace>>(shape, &rpca)),
+        ] {
+            assert_eq!(allocations, 0, "{name} {shape:?}");
+            assert!(filled > 0, "{name}");
+        }
     }
 }
 

@@ -155,3 +155,44 @@ pub fn to_motion(
     };
     motion.map_err(crate::arrays::value_error)
 }
+
+/// The automatic clock of an online stream: frames without a timestamp are placed `k` periods after the last
+/// given timestamp (0 at the start), rounded as `Motion` rounds the timestamps of a constant rate.
+#[derive(Debug, Clone, Copy)]
+pub struct StreamClock {
+    /// The last given timestamp (0 at the start), ns.
+    origin_ns: i64,
+    /// Frames since `origin_ns`; `None` before the first frame.
+    since_origin: Option<u64>,
+    /// Nominal rate, Hz.
+    rate: f64,
+}
+
+impl StreamClock {
+    /// A clock at `rate` Hz that has seen no frame.
+    pub const fn new(rate: f64) -> Self {
+        Self {
+            origin_ns: 0,
+            since_origin: None,
+            rate,
+        }
+    }
+
+    /// The timestamp of the next frame: `given`, or one period after the previous frame.
+    pub fn next_t_ns(&mut self, given: Option<i64>) -> i64 {
+        if let Some(t) = given {
+            self.origin_ns = t;
+            self.since_origin = Some(0);
+            return t;
+        }
+        let k = self.since_origin.map_or(0, |k| k + 1);
+        self.since_origin = Some(k);
+        #[expect(
+            clippy::cast_possible_truncation,
+            clippy::cast_precision_loss,
+            reason = "rounded nanoseconds of a stream fit i64"
+        )]
+        let offset = (k as f64 * 1e9 / self.rate).round() as i64;
+        self.origin_ns + offset
+    }
+}

@@ -5,6 +5,7 @@
 //! on the data (`py.detach`). Rust errors become `ValueError` (parameters, shapes) or `OSError` (files).
 
 mod arrays;
+mod fast;
 mod io;
 mod layout;
 mod lowrank;
@@ -20,9 +21,12 @@ fn _skelfilt(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<motion::PyMotion>()?;
     m.add_class::<pipeline::PyPipeline>()?;
+    m.add_class::<fast::PyButterworth>()?;
     m.add_function(wrap_pyfunction!(io::read, m)?)?;
     m.add_function(wrap_pyfunction!(io::write, m)?)?;
     m.add_function(wrap_pyfunction!(pipeline::_savgol_segments, m)?)?;
+    m.add_function(wrap_pyfunction!(fast::_butterworth_complete, m)?)?;
+    m.add_function(wrap_pyfunction!(fast::_savgol_complete, m)?)?;
     m.add_function(wrap_pyfunction!(lowrank::_streaming_lowrank, m)?)?;
     noise_metrics::register(m)?;
     Ok(())

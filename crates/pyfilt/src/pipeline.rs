@@ -10,14 +10,11 @@ use skelfilt::Units;
 use skelfilt::ops::gapfill::{FillMethod, MaxGap, SplineSupport};
 use skelfilt::ops::savgol::SavgolFilter;
 use skelfilt::ops::segments::{FnSegmentFilter, SegmentOptions, filter_segments};
-use skelfilt::pipeline::{OnlinePipeline, PRESETS, Pipeline, StreamLayout};
+use skelfilt::pipeline::{OnlinePipeline, PRESETS, Pipeline, StageConfig, StreamLayout};
 
 use crate::arrays::{value_error, with_f64};
-use crate::layout::{Clock, choose, frames_channels, gather, to_motion};
+use crate::layout::{Clock, StreamClock, choose, frames_channels, gather, to_motion};
 use crate::motion::{PyMotion, parse_units};
-
-/// Stage kinds that factor the recording as one matrix: their input is packed, never spread.
-const LOWRANK_KINDS: &[&str] = &["svt", "soft_impute", "rpca", "truncated_svd"];
 
 /// Frames wider than this many values release the GIL in `update`; narrower ones finish faster than the
 /// release and re-acquisition take.
@@ -30,33 +27,8 @@ struct Online {
     values: usize,
     /// The frame padded to whole points.
     frame: Vec<f64>,
-    /// The automatic clock: the last given timestamp (0 at the start) and the frames since it.
-    origin_ns: i64,
-    /// Frames since `origin_ns`; `None` before the first frame.
-    since_origin: Option<u64>,
-    /// Nominal rate, Hz.
-    rate: f64,
-}
-
-impl Online {
-    /// The timestamp of the next frame: the one given, or `k` periods after the last given one (0 at the start),
-    /// rounded as `Motion` rounds the timestamps of a constant rate.
-    fn next_t_ns(&mut self, given: Option<i64>) -> i64 {
-        if let Some(t) = given {
-            self.origin_ns = t;
-            self.since_origin = Some(0);
-            return t;
-        }
-        let k = self.since_origin.map_or(0, |k| k + 1);
-        self.since_origin = Some(k);
-        #[expect(
-            clippy::cast_possible_truncation,
-            clippy::cast_precision_loss,
-            reason = "rounded nanoseconds of a stream fit i64"
-        )]
-        let offset = (k as f64 * 1e9 / self.rate).round() as i64;
-        self.origin_ns + offset
-    }
+    /// Timestamps of frames given without one.
+    clock: StreamClock,
 }
 
 /// A pipeline of stages from a TOML config or a preset, run offline over a whole recording (`run`) or online
@@ -99,7 +71,12 @@ impl PyPipeline {
             .config()
             .stages
             .iter()
-            .any(|s| LOWRANK_KINDS.contains(&s.config.kind()))
+            // Stages that factor the recording as one matrix (or a learned model of it): their input is packed,
+            // never spread.
+            .any(|s| {
+                let kind = s.config.kind();
+                StageConfig::LOWRANK_KINDS.contains(&kind) || StageConfig::LEARNED_KINDS.contains(&kind)
+            })
     }
 
     /// Builds the online pipeline for frames shaped `shape`.
@@ -129,9 +106,7 @@ impl PyPipeline {
             pipeline,
             values,
             frame: vec![0.0; points * 3],
-            origin_ns: 0,
-            since_origin: None,
-            rate,
+            clock: StreamClock::new(rate),
         })
     }
 }
@@ -319,7 +294,7 @@ impl PyPipeline {
                     c.len()
                 )));
             }
-            let t = online.next_t_ns(t_ns);
+            let t = online.clock.next_t_ns(t_ns);
             online.frame[..data.len()].copy_from_slice(data);
             let step = |o: &mut Online| {
                 let (values, flags) = o.pipeline.update(t, &o.frame, confidence.as_deref());

@@ -1,5 +1,8 @@
 """Motion, noise and metrics: the Python side equals the Rust library and the protocol's definitions."""
 
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -130,3 +133,30 @@ def test_missing_estimate_lowers_coverage() -> None:
     s = metrics.score(est, x)
     assert s["coverage"] == pytest.approx(1 - 1 / 300)
     assert s["samples"] == 299
+
+
+def test_return_flags_overloads_give_array_or_tuple_types(tmp_path: Path) -> None:
+    """mypy sees ``return_flags=True`` as a ``(values, flags)`` tuple and the default as an array."""
+    api = pytest.importorskip("mypy.api")
+    snippet = (
+        "import numpy as np\n"
+        "import skelfilt\n"
+        "x = np.zeros((100, 3))\n"
+        "reveal_type(skelfilt.butterworth(x, fs=100.0, cutoff=5.0))\n"
+        "reveal_type(skelfilt.savgol(x, window=5, order=2, return_flags=True))\n"
+        "flag: bool = bool(x.size)\n"
+        "reveal_type(skelfilt.kalman(x, fs=100.0, return_flags=flag))\n"
+        "reveal_type(skelfilt.Pipeline.preset('kalman').run(x, rate=100.0, return_flags=True))\n"
+        "reveal_type(skelfilt.Butterworth(fs=100.0, cutoff=5.0).update(x[0]))\n"
+        "reveal_type(skelfilt.Butterworth(fs=100.0, cutoff=5.0).update(x[0], return_flags=True))\n"
+    )
+    path = tmp_path / "types_check.py"
+    path.write_text(snippet)
+    stdout, stderr, _ = api.run([os.fspath(path), "--no-incremental", "--follow-imports=silent"])
+    revealed = [line.split("Revealed type is ", 1)[1] for line in stdout.splitlines() if "Revealed type" in line]
+    assert len(revealed) == 6, stdout + stderr
+    kinds = ["Union" if " | " in r else r.strip('"').split("[", 1)[0] for r in revealed]
+    # Default and False: the array; True: the (values, uint8 flags) pair; a plain bool: either.
+    assert kinds == ["numpy.ndarray", "tuple", "Union", "tuple", "numpy.ndarray", "tuple"], revealed
+    assert all("unsignedinteger" in revealed[i] and "8Bit" in revealed[i] for i in (1, 3, 5)), revealed
+    assert "float64" in revealed[0] and "float64" in revealed[4], revealed

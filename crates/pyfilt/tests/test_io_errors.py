@@ -45,8 +45,8 @@ def test_file_errors_are_oserrors_with_the_path(tmp_path: Path) -> None:
         skelfilt.read(tmp_path / "missing.trc")
     with pytest.raises(OSError, match="unknown format"):
         skelfilt.read(tmp_path / "x.xyz")
-    with pytest.raises(OSError, match="c3d"):
-        skelfilt.write(tmp_path / "x.c3d", skelfilt.Motion(np.zeros((2, 1, 3)), rate=1.0))
+    with pytest.raises(OSError, match="x.xyz"):
+        skelfilt.write(tmp_path / "x.xyz", skelfilt.Motion(np.zeros((2, 1, 3)), rate=1.0))
     bad = tmp_path / "bad.trc"
     bad.write_text("not a trc file\n")
     with pytest.raises(OSError, match="bad.trc"):

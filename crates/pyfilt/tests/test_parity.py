@@ -180,3 +180,132 @@ def test_one_euro_matches_casiez_reference() -> None:
     np.testing.assert_array_equal(stream, at_rate)
     # Not the identity: the filter smooths.
     assert np.abs(got - noisy_x).max() > 0.01
+
+
+def pipeline_path(x: np.ndarray, kind: str, fs: float, **params: object) -> Tuple[np.ndarray, np.ndarray]:
+    """The one-stage pipeline (Motion, segments, gap fill, report) that the direct array paths skip."""
+    from skelfilt.filters import stage_toml
+
+    p = skelfilt.Pipeline.from_toml(stage_toml(kind, **params))
+    values, flags = p.run(x, rate=fs, return_flags=True)
+    return values, flags
+
+
+@pytest.mark.parametrize("shape", [(250,), (250, 7), (250, 31, 3)])
+@pytest.mark.parametrize("order", [1, 2, 4, 7])
+def test_butterworth_direct_path_equals_pipeline_bit_for_bit(shape: Tuple[int, ...], order: int) -> None:
+    x = np.random.default_rng(order).normal(size=shape).cumsum(axis=0)
+    got, flags = skelfilt.butterworth(x, fs=120.0, cutoff=9.0, order=order, return_flags=True)
+    want, want_flags = pipeline_path(x, "butterworth", 120.0, cutoff_hz=9.0, order=order, zero_phase=True)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(flags, want_flags)
+    assert flags.dtype == np.uint8 and (flags == 1).all()
+    np.testing.assert_allclose(got, ss.sosfiltfilt(ss.butter(order, 9.0, fs=120.0, output="sos"), x, axis=0), atol=1e-9)
+
+
+@pytest.mark.parametrize("shape", [(250,), (250, 7), (250, 31, 3)])
+@pytest.mark.parametrize(("window", "order", "deriv"), [(15, 3, 0), (15, 3, 1), (10, 4, 2), (5, 1, 0)])
+def test_savgol_direct_path_equals_pipeline_bit_for_bit(
+    shape: Tuple[int, ...], window: int, order: int, deriv: int
+) -> None:
+    x = np.random.default_rng(window + deriv).normal(size=shape).cumsum(axis=0)
+    got, flags = skelfilt.savgol(x, window=window, order=order, deriv=deriv, fs=120.0, return_flags=True)
+    if deriv == 0:
+        params = {"window": window, "polyorder": order, "centred": True, "max_gap": 0}
+        want, want_flags = pipeline_path(x, "savgol", 120.0, **params)
+    else:
+        want, want_flags = skelfilt._skelfilt._savgol_segments(
+            x, window=window, polyorder=order, deriv=deriv, fs=120.0, max_gap=0
+        )
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(flags, want_flags)
+    ref = ss.savgol_filter(x, window, order, deriv=deriv, delta=1 / 120.0, axis=0, mode="interp")
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * max(1.0, np.abs(ref).max()))
+
+
+def test_direct_paths_leave_gaps_and_bad_parameters_to_the_pipeline() -> None:
+    x = noisy((300, 2, 3), seed=11)
+    x[100:104, 1, :] = np.nan
+    bw, bw_flags = skelfilt.butterworth(x, fs=100.0, cutoff=6.0, max_gap=5, return_flags=True)
+    want, want_flags = pipeline_path(x, "butterworth", 100.0, cutoff_hz=6.0, order=4, zero_phase=True, max_gap=5)
+    np.testing.assert_array_equal(bw, want)
+    np.testing.assert_array_equal(bw_flags, want_flags)
+    assert (bw_flags[100:104, 1] == 2).all() and np.isfinite(bw).all()
+    sg = skelfilt.savgol(x, window=9, order=2)
+    assert np.isnan(sg[100:104, 1]).all() and np.isfinite(sg[:, 0]).all()
+    with pytest.raises(ValueError, match="cutoff"):
+        skelfilt.butterworth(noisy((300,)), fs=100.0, cutoff=60.0)
+    with pytest.raises(ValueError, match="polyorder|window"):
+        skelfilt.savgol(noisy((300,)), window=5, order=7)
+    # Too short for the direct path: the pipeline leaves the segment unfiltered, as before.
+    short = noisy((10,))
+    np.testing.assert_array_equal(skelfilt.butterworth(short, fs=100.0, cutoff=6.0), short)
+
+
+def test_online_butterworth_equals_sosfilt_with_carried_state() -> None:
+    x = noisy((300, 5, 3), seed=12)
+    sos = ss.butter(2, 8.0, fs=100.0, output="sos")
+    flat = x.reshape(300, -1)
+    zi = ss.sosfilt_zi(sos)[:, :, None] * flat[0][None, None, :]
+    want, _ = ss.sosfilt(sos, flat, axis=0, zi=zi)
+    f = skelfilt.Butterworth(fs=100.0, cutoff=8.0, order=2)
+    got = np.array([f.update(frame) for frame in x])
+    assert got.shape == x.shape
+    np.testing.assert_allclose(got.reshape(300, -1), want, rtol=0, atol=1e-9)
+    # out= is filled in place and returned; the frame itself may be the output.
+    g = skelfilt.Butterworth(fs=100.0, cutoff=8.0, order=2)
+    out = np.empty((5, 3))
+    for t in range(300):
+        assert g.update(x[t], out=out) is out
+        np.testing.assert_array_equal(out, got[t])
+    h = skelfilt.Butterworth(fs=100.0, cutoff=8.0, order=2)
+    inplace = x.copy()
+    for t in range(300):
+        h.update(inplace[t], out=inplace[t])
+    np.testing.assert_array_equal(inplace, got)
+
+
+def test_online_butterworth_equals_pipeline_update_with_gaps_and_flags() -> None:
+    x = noisy((200, 4, 3), seed=13)
+    x[50:53, 2, :] = np.nan  # bridged (max_gap 10)
+    x[120:140, 0, :] = np.nan  # too long: missing, then a restart
+    x[80, 1, 0] = np.inf
+    f = skelfilt.Butterworth(fs=100.0, cutoff=6.0, order=4)
+    p = skelfilt.Pipeline.from_toml('[[stage]]\nkind = "butterworth"\ncutoff_hz = 6.0\norder = 4\n', rate=100.0)
+    for t in range(200):
+        ts = None if t < 150 else 10_000_000 * t + (20_000_000 if t >= 170 else 0)  # a dropped frame at 170
+        values, flags = f.update(x[t], ts, return_flags=True)
+        want, want_flags = p.update(x[t], ts)
+        np.testing.assert_array_equal(values, want)
+        np.testing.assert_array_equal(flags, want_flags)
+    assert set(np.unique(flags)) <= {1, 3, 5}
+    f.update(x[199], 10_000_000 * 199 + 20_000_000)
+    assert f.stale_timestamps == 1  # the repeated timestamp
+
+
+def test_online_butterworth_rejects_bad_frames_and_outputs() -> None:
+    f = skelfilt.Butterworth(fs=100.0, cutoff=6.0)
+    f.update(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="reset"):
+        f.update(np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="shape"):
+        f.update(np.zeros((4, 3)), out=np.zeros((3, 4)))
+    with pytest.raises(TypeError, match="float64"):
+        f.update(np.zeros((4, 3)), out=np.zeros((4, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        f.update(np.zeros((4, 3)), out=np.zeros((3, 4)).T)
+    readonly = np.zeros((4, 3))
+    readonly.flags.writeable = False
+    with pytest.raises(ValueError, match="writeable"):
+        f.update(np.zeros((4, 3)), out=readonly)
+    # A list converts; reset starts a stream of another size.
+    np.testing.assert_array_equal(f.update([[1.0, 2.0, 3.0]] * 4).shape, (4, 3))
+    f.reset()
+    assert f.update(np.ones(7)).shape == (7,)
+    # A scalar stream gives one-value arrays (as `Pipeline.update`); an empty frame an empty array.
+    g = skelfilt.Butterworth(fs=100.0, cutoff=6.0)
+    assert g.update(2.5).shape == (1,) and g.update(2.5)[0] == pytest.approx(2.5)
+    e = skelfilt.Butterworth(fs=100.0, cutoff=6.0)
+    assert e.update(np.zeros((0, 3))).shape == (0, 3) and e.update(np.zeros((0, 3))).size == 0
+    with pytest.raises(ValueError, match="cutoff"):
+        skelfilt.Butterworth(fs=100.0, cutoff=50.0)

@@ -427,10 +427,66 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "soft_impute_w20",
         "[[stage]]\nkind = \"soft_impute\"\nwindow = 20\n",
     ),
+    // Windows of 20 frames, look-ahead 10, Hankel depth 5 (docs/lowrank-sweep.md): truncated SVD at the
+    // Gavish-Donoho rank, SVT completion (keeps observed values), SoftImpute at the Gavish-Donoho noise edge
+    // (noisy completion, denoises), robust PCA; the last three on the column-centred window.
+    (
+        "truncated_svd_w20h5",
+        "[[stage]]\nkind = \"truncated_svd\"\nwindow = 20\nlag = 10\nhankel_depth = 5\n",
+    ),
+    (
+        "svt_w20h5",
+        "[[stage]]\nkind = \"svt\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\ntau_gd = 1.0\n\
+         tolerance = 1e-3\nkeep_observed = true\n",
+    ),
+    (
+        "soft_impute_w20h5",
+        "[[stage]]\nkind = \"soft_impute\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\nlambda_gd = 1.0\n",
+    ),
+    (
+        "rpca_w20h5",
+        "[[stage]]\nkind = \"rpca\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\nlambda = 0.03\n",
+    ),
     (
         "rts+bones",
         "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\n\
          [[stage]]\nkind = \"bones\"\nlengths = \"median\"\nprojection = \"iterative\"\n",
+    ),
+    // Per-coordinate robust observers: a point failing its chi-square gate is blamed on the coordinates that
+    // fail theirs (1 dof); the others update. Partly missing points update with their measured coordinates.
+    (
+        "kalman_robust_axis",
+        "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n",
+    ),
+    (
+        "fixed_lag20",
+        "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n",
+    ),
+    (
+        "rts_robust_axis",
+        "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n",
+    ),
+    (
+        "rts_robust_axis+bones",
+        "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n\n\
+         [[stage]]\nkind = \"bones\"\nlengths = \"median\"\nprojection = \"iterative\"\n",
+    ),
+    // Gap filling for clean data with holes (not a smoother): measured coordinates pass through, missing ones
+    // are the one-step prediction of a constant-velocity filter that trusts the measurements (0.1 mm).
+    (
+        "kalman_fill",
+        "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.0001\nprocess_noise = 100\n\
+         pass_through = true\n",
+    ),
+    // The survey's hybrid comparison method (Das et al.): Kalman, then differential evolution towards the bone
+    // lengths, fed back into the filters. Needs the recording's bones.
+    (
+        "kalman_de",
+        "[[stage]]\nkind = \"kalman_de\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n",
     ),
 ];
 

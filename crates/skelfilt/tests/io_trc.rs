@@ -218,7 +218,10 @@ fn unwritable_motions_are_errors() {
         write_trc_string(&inf, "x.trc"),
         Err(IoError::Unwritable { .. })
     ));
+    // C3D labels are printable ASCII: a tab is refused, not silently replaced.
     let e = io::write("motion.c3d", &bad_name).unwrap_err();
+    assert!(matches!(e, IoError::Unwritable { .. }), "{e}");
+    let e = io::write("motion.xyz", &bad_name).unwrap_err();
     assert!(matches!(e, IoError::UnknownFormat { .. }), "{e}");
     assert!(matches!(
         io::read("motion.xyz"),

@@ -3,13 +3,16 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use anyhow::Context as _;
 use clap::Args;
+use skelfilt::io::McapStream;
+use skelfilt::io::wire::FrameKind;
 use skelfilt::{GapKind, Motion};
 
 /// Arguments of `skelfilt info`.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
-    /// The recording (`.trc`, `.c3d`, `.csv`).
+    /// The recording (`.trc`, `.c3d`, `.csv`, `.mcap`: every channel and stream is listed).
     pub file: PathBuf,
 }
 
@@ -18,9 +21,68 @@ pub struct InfoArgs {
 /// # Errors
 /// If the file cannot be read.
 pub fn run(args: &InfoArgs) -> anyhow::Result<()> {
+    let name = args.file.display().to_string();
+    if skelfilt::io::Format::from_path(&args.file) == Some(skelfilt::io::Format::Mcap) {
+        let bytes = std::fs::read(&args.file).with_context(|| format!("reading {name}"))?;
+        let streams = skelfilt::io::read_mcap_streams(&bytes, &args.file)?;
+        print!("{}", describe_mcap(&name, &streams));
+        return Ok(());
+    }
     let motion = skelfilt::io::read(&args.file)?;
-    print!("{}", describe(&args.file.display().to_string(), &motion));
+    print!("{}", describe(&name, &motion));
     Ok(())
+}
+
+/// The text `skelfilt info` prints for an MCAP recording: one row per (channel, stream), then the summary
+/// of each stream as [`describe`] gives it.
+pub fn describe_mcap(name: &str, streams: &[McapStream]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "file:      {name}");
+    let _ = writeln!(s, "streams:   {}", streams.len());
+    let _ = writeln!(s);
+    let _ = writeln!(
+        s,
+        "| channel | topic | stream | frames | points | rate (Hz) | duration (s) | missing (%) |"
+    );
+    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|---:|---:|");
+    for st in streams {
+        let m = &st.motion;
+        let rate = m
+            .effective_rate()
+            .map_or_else(|| "-".to_owned(), |r| format!("{r:.3}"));
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {rate} | {:.3} | {:.2} |",
+            channel_name(st.channel),
+            st.topic,
+            st.stream_id,
+            m.frames(),
+            m.points(),
+            m.duration_s(),
+            100.0 * m.missing_fraction()
+        );
+    }
+    for st in streams {
+        let _ = writeln!(s);
+        let label = format!(
+            "{name} ({} channel `{}`, stream {}; refine with --channel {} --stream {})",
+            channel_name(st.channel),
+            st.topic,
+            st.stream_id,
+            channel_name(st.channel),
+            st.stream_id
+        );
+        s.push_str(&describe(&label, &st.motion));
+    }
+    s
+}
+
+/// `raw` or `refined`, as `--channel` takes it.
+const fn channel_name(kind: FrameKind) -> &'static str {
+    match kind {
+        FrameKind::Raw => "raw",
+        FrameKind::Refined => "refined",
+    }
 }
 
 /// The text `skelfilt info` prints: a summary, then one table row per point.

@@ -4,6 +4,7 @@ pub mod demo;
 pub mod eval;
 pub mod info;
 pub mod refine;
+pub mod train;
 
 use std::time::Duration;
 

@@ -14,11 +14,18 @@ use skelfilt::pipeline::{PRESETS, Pipeline, Refined};
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("method").required(true).args(["preset", "config", "filter"])))]
 pub struct RefineArgs {
-    /// The recording to refine (`.trc`, `.c3d`, `.csv`).
+    /// The recording to refine (`.trc`, `.c3d`, `.csv`, `.mcap`).
     pub input: PathBuf,
-    /// Where to write the result; the extension picks the format (`.trc`, `.csv`).
+    /// Where to write the result; the extension picks the format (`.trc`, `.c3d`, `.csv`, `.mcap`: raw
+    /// frames of stream 0 that `skelfilt replay` publishes).
     #[arg(short, long)]
     pub output: PathBuf,
+    /// MCAP input: the stream id to refine (default: the only stream of the channel).
+    #[arg(long, value_name = "N")]
+    pub stream: Option<u32>,
+    /// MCAP input: the channel to read, `raw` (default) or `refined`.
+    #[arg(long, value_name = "CHANNEL", value_parser = ["raw", "refined"])]
+    pub channel: Option<String>,
     /// A named preset.
     #[arg(long, value_parser = PossibleValuesParser::new(PRESETS.iter().map(|p| p.name)))]
     pub preset: Option<String>,
@@ -97,6 +104,32 @@ pub fn provenance_csv(m: &Motion) -> String {
     s
 }
 
+/// Reads the input: MCAP with `--stream`/`--channel`, any other format by its extension.
+///
+/// # Errors
+/// If the file cannot be read, or `--stream`/`--channel` are given for a format that has no streams.
+pub fn read_input(args: &RefineArgs) -> anyhow::Result<Motion> {
+    let is_mcap = skelfilt::io::Format::from_path(&args.input) == Some(skelfilt::io::Format::Mcap);
+    if !is_mcap {
+        if args.stream.is_some() || args.channel.is_some() {
+            bail!(
+                "--stream and --channel apply to .mcap input, not {}",
+                args.input.display()
+            );
+        }
+        return Ok(skelfilt::io::read(&args.input)?);
+    }
+    let channel = match args.channel.as_deref() {
+        Some("refined") => skelfilt::io::wire::FrameKind::Refined,
+        _ => skelfilt::io::wire::FrameKind::Raw,
+    };
+    let options = skelfilt::io::McapOptions {
+        stream: args.stream,
+        channel,
+    };
+    Ok(skelfilt::io::read_mcap_with(&args.input, &options)?)
+}
+
 /// A few lines saying what the run did.
 pub fn summary(pipe: &Pipeline, refined: &Refined) -> String {
     let r = &refined.report;
@@ -130,7 +163,7 @@ pub fn summary(pipe: &Pipeline, refined: &Refined) -> String {
 pub fn run(args: &RefineArgs) -> anyhow::Result<()> {
     let pipe = pipeline(args)?;
     let progress = super::spinner(format!("reading {}", args.input.display()));
-    let motion = skelfilt::io::read(&args.input)?;
+    let motion = read_input(args)?;
     progress.set_message(format!(
         "refining {} frames with `{}`",
         motion.frames(),

@@ -18,6 +18,10 @@ pub struct DaemonConfig {
 }
 
 /// iceoryx2 service names.
+///
+/// Each publish-subscribe service has an event service of the same name (iceoryx2 keys services by name
+/// and messaging pattern, so the two do not clash): publishers of raw frames notify `input` after sending,
+/// and the daemon notifies `output` after each burst of refined frames.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Services {
@@ -49,7 +53,13 @@ pub struct ServeSettings {
     pub stream_timeout_ms: u64,
     /// Frames with a coordinate of larger magnitude are rejected. Default 1e6 (1 km in mm).
     pub coordinate_bound: f32,
-    /// Sleep between polls of the input service, in microseconds. Default 50.
+    /// Longest wait for an input notification, in microseconds: the daemon wakes on the input event service
+    /// (same name as `services.input`, event pattern) as soon as a publisher notifies it, and at the latest
+    /// after this cycle, so frames of publishers that do not notify are served within one cycle.
+    /// Default 1000.
+    pub fallback_cycle_us: u64,
+    /// Sleep between polls of the subscribers of `skelfilt record` (which polls), in microseconds.
+    /// Default 50.
     pub poll_interval_us: u64,
     /// Period of the stats report. Default 500 ms.
     pub stats_interval_ms: u64,
@@ -89,6 +99,7 @@ impl Default for ServeSettings {
             max_streams: 64,
             stream_timeout_ms: 2000,
             coordinate_bound: 1.0e6,
+            fallback_cycle_us: 1000,
             poll_interval_us: 50,
             stats_interval_ms: 500,
             input_buffer: 1024,
@@ -186,6 +197,9 @@ impl DaemonConfig {
         }
         if !(s.rate_hz.is_finite() && s.rate_hz > 0.0) {
             return bad("serve.rate_hz", "must be finite and > 0");
+        }
+        if !(1..=1_000_000).contains(&s.fallback_cycle_us) {
+            return bad("serve.fallback_cycle_us", "must lie in 1..=1000000 (1 us to 1 s)");
         }
         if s.stats_interval_ms == 0 {
             return bad("serve.stats_interval_ms", "must be >= 1");

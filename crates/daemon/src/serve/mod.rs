@@ -3,25 +3,37 @@
 //! Subscribes to raw frames (service `skelfilt/raw`), refines each stream with its own [`FrameRefiner`]
 //! state and publishes refined frames (`skelfilt/refined`) and periodic statistics (`skelfilt/stats`).
 //!
+//! * Event-driven: the daemon sleeps on an [`EventWaiter`] (an iceoryx2 listener) of the input *event*
+//!   service (same name as the input service, see [`open_event_service`]) and wakes as soon as a publisher
+//!   notifies it after sending.
+//!   Publishers that do not notify (a plain iceoryx2 publisher, the Python ctypes example) are still served:
+//!   the wait is bounded by `serve.fallback_cycle_us` (default 1 ms). After each burst of refined frames the
+//!   daemon notifies the output event service, so subscribers can sleep on it the same way.
 //! * Services are opened or created with the limits of [`ServeSettings`]: bounded subscriber buffers, and
 //!   iceoryx2 safe overflow on the refined service, so a slow subscriber loses its oldest refined frames
 //!   (visible to it as gaps in [`RefinedFrame::daemon_seq`]) and never slows the daemon.
 //! * Resources left by a crashed peer (or a daemon killed with `kill -9`) are removed at start
 //!   ([`Node::try_cleanup_dead_nodes`]).
-//! * SIGINT and SIGTERM end the loop (`node.wait` returns an error) and the daemon exits cleanly after a
-//!   last stats report.
+//! * SIGINT and SIGTERM end the loop (`node.wait(0)`, checked every turn, returns an error; a signal also
+//!   cuts the event wait short) and the daemon exits cleanly after a last stats report.
 //!
 //! [`FrameRefiner`]: crate::streams::FrameRefiner
 
 pub mod cli;
 pub mod config;
+pub mod event;
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
 
 pub use config::{DaemonConfig, ServeSettings, Services};
+pub use event::EventWaiter;
 
 use crate::stats::{Latency, build_frame};
 use crate::streams::{PipelineFactory, RefinerFactory, StreamTable};
@@ -140,6 +152,30 @@ pub fn open_stats_service(
         .map_err(|e| ipc_err(format!("open service `{name}`"), &e))
 }
 
+/// Opens (or creates) the event service named `name` (the companion of the publish-subscribe service of
+/// the same name) with the configured limits: `max_publishers` notifiers, `max_subscribers` listeners.
+///
+/// Publishers of raw frames notify the event service named like the input service after sending (once
+/// per burst is enough); the daemon listens on it, and notifies the one named like the output service
+/// after each burst of refined frames.
+///
+/// # Errors
+/// [`ServeError`] if the name is invalid or the service exists with incompatible settings.
+pub fn open_event_service(
+    node: &Node<ipc::Service>,
+    config: &DaemonConfig,
+    name: &str,
+) -> Result<EventFactory<ipc::Service>, ServeError> {
+    let s = &config.serve;
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(s.max_publishers)
+        .max_listeners(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .open_or_create()
+        .map_err(|e| ipc_err(format!("open event service `{name}`"), &e))
+}
+
 /// Creates an IPC node named `name` after removing the resources of dead nodes (crashed peers, `kill -9`).
 ///
 /// # Errors
@@ -210,11 +246,25 @@ pub struct ServeSummary {
     pub frames_out: u64,
     /// Frames rejected (all reasons).
     pub rejected: u64,
+    /// Wake-ups by an input notification.
+    pub wakeups_notified: u64,
+    /// Wake-ups at the end of a fallback cycle without a notification.
+    pub wakeups_timeout: u64,
+}
+
+/// What one [`Server::run_once`] call did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Keep calling [`Server::run_once`]: this many frames were received in this step.
+    Running(usize),
+    /// SIGINT or SIGTERM arrived: stop.
+    Stop,
 }
 
 /// The refined-frame side of the daemon loop.
 struct Output {
-    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, RefinedFrame, ()>,
+    publisher: Publisher<ipc::Service, RefinedFrame, ()>,
+    notifier: Notifier<ipc::Service>,
     frame: RefinedFrame,
     daemon_seq: u64,
     publish_errors: u64,
@@ -248,70 +298,191 @@ impl Output {
     }
 }
 
-/// Runs the daemon until SIGINT or SIGTERM.
+/// The running daemon: its iceoryx2 ports, the stream table and the timers of expiry and stats.
 ///
-/// # Errors
-/// [`ServeError`] if iceoryx2 setup fails; once running, per-frame problems are counted, never fatal.
-pub fn serve<F: RefinerFactory>(config: &DaemonConfig, factory: F) -> Result<ServeSummary, ServeError> {
-    let node = create_node("skelfilt-serve")?;
-    let raw = open_raw_service(&node, config)?;
-    let refined = open_refined_service(&node, config)?;
-    let stats_service = open_stats_service(&node, config)?;
-    let subscriber = raw
-        .subscriber_builder()
-        .buffer_size(config.serve.input_buffer)
-        .create()
-        .map_err(|e| ipc_err("create raw subscriber", &e))?;
-    let publisher = refined
-        .publisher_builder()
-        .create()
-        .map_err(|e| ipc_err("create refined publisher", &e))?;
-    let stats_publisher = stats_service
-        .publisher_builder()
-        .create()
-        .map_err(|e| ipc_err("create stats publisher", &e))?;
-    log::info!(
-        "serving `{}` -> `{}` (stats `{}`), pid {}",
-        config.services.input,
-        config.services.output,
-        config.services.stats,
-        std::process::id()
-    );
+/// [`serve`] is `Server::new` followed by [`Server::run`]; tests drive [`Server::run_once`] directly.
+/// Once every stream's layout is fixed, a step that receives, refines, publishes and notifies does not
+/// allocate (`tests/serve_alloc.rs`).
+pub struct Server<F: RefinerFactory> {
+    node: Node<ipc::Service>,
+    subscriber: Subscriber<ipc::Service, RawFrame, ()>,
+    waiter: EventWaiter,
+    stats_publisher: Publisher<ipc::Service, StatsFrame, ()>,
+    output: Output,
+    table: StreamTable<F>,
+    stats: Box<StatsFrame>,
+    started: Instant,
+    stats_every: Duration,
+    expire_every: Duration,
+    next_stats: Instant,
+    next_expire: Instant,
+    fallback_cycle: Duration,
+    wakeups_notified: u64,
+    wakeups_timeout: u64,
+    wait_errors: u64,
+}
 
-    let mut table = StreamTable::new(factory, config.stream_limits());
-    let mut output = Output {
-        publisher,
-        frame: RefinedFrame::default(),
-        daemon_seq: 0,
-        publish_errors: 0,
-        latency: Latency::new(),
-    };
-    let mut stats = Box::new(StatsFrame::default());
-    let started = Instant::now();
-    let stats_every = Duration::from_millis(config.serve.stats_interval_ms);
-    let expire_every = Duration::from_millis(config.serve.stream_timeout_ms.clamp(1, 100));
-    let mut next_stats = started;
-    let mut next_expire = started + expire_every;
-    let poll = Duration::from_micros(config.serve.poll_interval_us);
-
-    let publish_stats = |table: &StreamTable<F>, output: &Output, stats: &mut StatsFrame| {
-        build_frame(
-            started,
-            table.totals(),
-            table.stream_stats(),
-            output.publish_errors,
-            &output.latency,
-            stats,
+impl<F: RefinerFactory> Server<F> {
+    /// Creates the node (after dead-node cleanup), opens the services of `config` and their ports.
+    ///
+    /// # Errors
+    /// [`ServeError`] if iceoryx2 setup fails.
+    pub fn new(config: &DaemonConfig, factory: F) -> Result<Self, ServeError> {
+        let node = create_node("skelfilt-serve")?;
+        let raw = open_raw_service(&node, config)?;
+        let refined = open_refined_service(&node, config)?;
+        let stats_service = open_stats_service(&node, config)?;
+        let refined_event = open_event_service(&node, config, &config.services.output)?;
+        let subscriber = raw
+            .subscriber_builder()
+            .buffer_size(config.serve.input_buffer)
+            .create()
+            .map_err(|e| ipc_err("create raw subscriber", &e))?;
+        let waiter = EventWaiter::open(&node, config, &config.services.input)?;
+        let publisher = refined
+            .publisher_builder()
+            .create()
+            .map_err(|e| ipc_err("create refined publisher", &e))?;
+        let notifier = refined_event
+            .notifier_builder()
+            .create()
+            .map_err(|e| ipc_err("create refined event notifier", &e))?;
+        let stats_publisher = stats_service
+            .publisher_builder()
+            .create()
+            .map_err(|e| ipc_err("create stats publisher", &e))?;
+        log::info!(
+            "serving `{}` -> `{}` (stats `{}`), waking on event service `{}` or every {} us, pid {}",
+            config.services.input,
+            config.services.output,
+            config.services.stats,
+            config.services.input,
+            config.serve.fallback_cycle_us,
+            std::process::id()
         );
-        if let Err(e) = stats_publisher.send_copy(*stats) {
-            log::warn!("cannot publish stats: {e:?}");
-        }
-    };
+        let started = Instant::now();
+        let expire_every = Duration::from_millis(config.serve.stream_timeout_ms.clamp(1, 100));
+        Ok(Self {
+            node,
+            subscriber,
+            waiter,
+            stats_publisher,
+            output: Output {
+                publisher,
+                notifier,
+                frame: RefinedFrame::default(),
+                daemon_seq: 0,
+                publish_errors: 0,
+                latency: Latency::new(),
+            },
+            table: StreamTable::new(factory, config.stream_limits()),
+            stats: Box::new(StatsFrame::default()),
+            started,
+            stats_every: Duration::from_millis(config.serve.stats_interval_ms),
+            expire_every,
+            next_stats: started,
+            next_expire: started + expire_every,
+            fallback_cycle: Duration::from_micros(config.serve.fallback_cycle_us.max(1)),
+            wakeups_notified: 0,
+            wakeups_timeout: 0,
+            wait_errors: 0,
+        })
+    }
 
-    loop {
+    /// The stream table (counters and per-stream state).
+    pub fn table(&self) -> &StreamTable<F> {
+        &self.table
+    }
+
+    /// One turn of the loop: receive and refine every pending frame, publish the refined frames and notify
+    /// the output event service, expire silent streams and publish stats when due, then sleep until an
+    /// input notification, the next timer or the end of the fallback cycle, whichever comes first.
+    pub fn run_once(&mut self) -> Step {
+        let received = self.drain();
+        let now = Instant::now();
+        if now >= self.next_expire {
+            let dropped = self.table.expire(now);
+            if dropped > 0 {
+                log::info!("dropped {dropped} silent stream(s)");
+            }
+            self.next_expire = now + self.expire_every;
+        }
+        if now >= self.next_stats {
+            self.publish_stats();
+            self.next_stats = now + self.stats_every;
+        }
+        // `node.wait(0)` only checks for SIGINT/SIGTERM (iceoryx2's signal handler).
+        if self.node.wait(Duration::ZERO).is_err() {
+            return Step::Stop;
+        }
+        // Frames that arrived after the drain above left their notification pending in the listener, so
+        // the wait below returns at once for them: no wake-up is lost.
+        let timeout = self
+            .fallback_cycle
+            .min(self.next_stats.saturating_duration_since(now))
+            .min(self.next_expire.saturating_duration_since(now));
+        match self.waiter.wait(timeout) {
+            Ok(0) => self.wakeups_timeout += 1,
+            Ok(_) => self.wakeups_notified += 1,
+            Err(e) => {
+                // A failing wait (not a signal: that returns 0) falls back to sleeping one cycle.
+                self.wait_errors += 1;
+                if self.wait_errors.is_power_of_two() {
+                    log::warn!(
+                        "waiting on the input event failed ({} times): {e}",
+                        self.wait_errors
+                    );
+                }
+                if self.node.wait(self.fallback_cycle).is_err() {
+                    return Step::Stop;
+                }
+            }
+        }
+        Step::Running(received)
+    }
+
+    /// Runs [`Server::run_once`] until SIGINT or SIGTERM, then publishes a last stats report.
+    pub fn run(mut self) -> ServeSummary {
+        while let Step::Running(_) = self.run_once() {}
+        self.publish_stats();
+        let summary = self.summary();
+        log::info!(
+            "stopping: {} frames in, {} out, {} rejected, latency p50 {} ns p99 {} ns; woken {} times by \
+             notifications, {} by the fallback cycle",
+            summary.frames_in,
+            summary.frames_out,
+            summary.rejected,
+            self.output.latency.quantile(0.5),
+            self.output.latency.quantile(0.99),
+            summary.wakeups_notified,
+            summary.wakeups_timeout
+        );
+        summary
+    }
+
+    /// Counters so far.
+    pub fn summary(&self) -> ServeSummary {
+        let totals = self.table.totals();
+        ServeSummary {
+            frames_in: totals.frames_in,
+            frames_out: totals.frames_out,
+            rejected: totals.rejected.iter().sum::<u64>() + totals.rejected_stream_limit,
+            wakeups_notified: self.wakeups_notified,
+            wakeups_timeout: self.wakeups_timeout,
+        }
+    }
+
+    /// Receives and refines every pending frame; notifies the output event service once if any refined
+    /// frame was published. Returns the number of frames received.
+    fn drain(&mut self) -> usize {
+        let before = self.output.daemon_seq;
+        let mut received = 0;
         loop {
-            match subscriber.receive() {
-                Ok(Some(sample)) => output.refine(&mut table, sample.payload()),
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    received += 1;
+                    self.output.refine(&mut self.table, sample.payload());
+                }
                 Ok(None) => break,
                 Err(e) => {
                     log::warn!("receive failed: {e:?}");
@@ -319,36 +490,33 @@ pub fn serve<F: RefinerFactory>(config: &DaemonConfig, factory: F) -> Result<Ser
                 }
             }
         }
-        let now = Instant::now();
-        if now >= next_expire {
-            let dropped = table.expire(now);
-            if dropped > 0 {
-                log::info!("dropped {dropped} silent stream(s)");
-            }
-            next_expire = now + expire_every;
+        if self.output.daemon_seq != before
+            && let Err(e) = self.output.notifier.notify()
+        {
+            log::debug!("cannot notify `refined` listeners: {e:?}");
         }
-        if now >= next_stats {
-            publish_stats(&table, &output, &mut stats);
-            next_stats = now + stats_every;
-        }
-        if node.wait(poll).is_err() {
-            break;
+        received
+    }
+
+    fn publish_stats(&mut self) {
+        build_frame(
+            self.started,
+            self.table.totals(),
+            self.table.stream_stats(),
+            self.output.publish_errors,
+            &self.output.latency,
+            &mut self.stats,
+        );
+        if let Err(e) = self.stats_publisher.send_copy(*self.stats) {
+            log::warn!("cannot publish stats: {e:?}");
         }
     }
-    publish_stats(&table, &output, &mut stats);
-    let totals = *table.totals();
-    let summary = ServeSummary {
-        frames_in: totals.frames_in,
-        frames_out: totals.frames_out,
-        rejected: totals.rejected.iter().sum::<u64>() + totals.rejected_stream_limit,
-    };
-    log::info!(
-        "stopping: {} frames in, {} out, {} rejected, latency p50 {} ns p99 {} ns",
-        summary.frames_in,
-        summary.frames_out,
-        summary.rejected,
-        output.latency.quantile(0.5),
-        output.latency.quantile(0.99)
-    );
-    Ok(summary)
+}
+
+/// Runs the daemon until SIGINT or SIGTERM.
+///
+/// # Errors
+/// [`ServeError`] if iceoryx2 setup fails; once running, per-frame problems are counted, never fatal.
+pub fn serve<F: RefinerFactory>(config: &DaemonConfig, factory: F) -> Result<ServeSummary, ServeError> {
+    Ok(Server::new(config, factory)?.run())
 }

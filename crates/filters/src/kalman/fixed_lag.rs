@@ -14,11 +14,12 @@ struct Entry<const N: usize> {
     outcome: Outcome,
     flag: Provenance,
     x: [SVector<f64, N>; 3],
-    p: SMatrix<f64, N, N>,
-    // Whether the following step predicted from this one; then the backward step is `xs = b + C xs_next`,
-    // with the smoother gain `C = P F' P_pred^-1` and `b = x - C F x` fixed once the following step is known.
+    p: [SMatrix<f64, N, N>; 3],
+    // Whether the following step predicted from this one; then the backward step is `xs = b + C xs_next` per
+    // axis, with the smoother gain `C = P F' P_pred^-1` and `b = x - C F x` fixed once the following step is
+    // known.
     linked_next: bool,
-    c: SMatrix<f64, N, N>,
+    c: [SMatrix<f64, N, N>; 3],
     b: [SVector<f64, N>; 3],
 }
 
@@ -28,9 +29,9 @@ impl<const N: usize> Entry<N> {
         outcome: Outcome::Empty,
         flag: Provenance::Missing,
         x: [SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; 1])); 3],
-        p: SMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])),
+        p: [SMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])); 3],
         linked_next: false,
-        c: SMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])),
+        c: [SMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; N])); 3],
         b: [SVector::from_array_storage(nalgebra::ArrayStorage([[0.0; N]; 1])); 3],
     };
 }
@@ -45,7 +46,8 @@ impl<const N: usize> Entry<N> {
 /// is `NaN` flagged [`Provenance::Missing`]. A stale timestamp returns the previous output.
 ///
 /// Cost per step: one filter step, one smoother gain (an `N x N` Cholesky solve, computed once when the step
-/// after it arrives: the gains depend on the forward pass only) and `L` backward mean updates
+/// after it arrives: the gains depend on the forward pass only; one per axis once the axes' covariances
+/// differ) and `L` backward mean updates
 /// `xs_k = (x_k - C_k F x_k) + C_k xs_(k+1)` of three `N`-vectors. The smoothed covariance is not tracked
 /// (use [`super::rts_smooth`] offline). The window lives in a fixed array: nothing is allocated after
 /// construction.
@@ -105,9 +107,9 @@ impl<const N: usize, const L: usize, T: TransitionModel<N>, O: ObservationModel<
             outcome,
             flag: self.filter.last_output().flag,
             x: *self.filter.states(),
-            p: *self.filter.covariance(),
+            p: *self.filter.axis_covariances(),
             linked_next: false,
-            c: SMatrix::zeros(),
+            c: [SMatrix::zeros(); 3],
             b: [SVector::zeros(); 3],
         }
     }
@@ -115,12 +117,22 @@ impl<const N: usize, const L: usize, T: TransitionModel<N>, O: ObservationModel<
     /// Links the newest window entry to the step the filter just made (predicted from it).
     fn link_newest(&mut self) {
         let f = *self.filter.last_transition();
+        let pp = self.filter.last_predicted_covariances();
         let e = &mut self.ring[Self::wrap(self.head + self.len - 1)];
-        if let Some(c) = smoother_gain(&e.p, &f, self.filter.last_predicted_covariance()) {
-            let cf = c * f;
-            e.c = c;
-            for (b, x) in e.b.iter_mut().zip(&e.x) {
-                *b = x - cf * x;
+        let mut linked = true;
+        for a in 0..3 {
+            // Axes updated together share their covariances: one gain serves them all.
+            if a > 0 && e.p[a] == e.p[a - 1] && pp[a] == pp[a - 1] {
+                e.c[a] = e.c[a - 1];
+            } else if let Some(c) = smoother_gain(&e.p[a], &f, &pp[a]) {
+                e.c[a] = c;
+            } else {
+                linked = false;
+            }
+        }
+        if linked {
+            for ((b, x), c) in e.b.iter_mut().zip(&e.x).zip(&e.c) {
+                *b = x - c * f * x;
             }
             e.linked_next = true;
         }
@@ -141,8 +153,8 @@ impl<const N: usize, const L: usize, T: TransitionModel<N>, O: ObservationModel<
             } else {
                 if e.linked_next {
                     later_measured |= next_measured;
-                    for (xs, b) in xs.iter_mut().zip(&e.b) {
-                        *xs = b + e.c * *xs;
+                    for ((xs, b), c) in xs.iter_mut().zip(&e.b).zip(&e.c) {
+                        *xs = b + c * *xs;
                     }
                 } else {
                     later_measured = false;

@@ -17,6 +17,8 @@ pub struct KalmanParams<const N: usize, T = WienerProcess<N>, O = PositionObserv
     initial_variance: SVector<f64, N>,
     gap: GapPolicy,
     robust: Option<RobustParams>,
+    partial: bool,
+    pass_through: bool,
 }
 
 impl<const N: usize> KalmanParams<N> {
@@ -46,6 +48,8 @@ impl<const N: usize> KalmanParams<N> {
             initial_variance: difference_variance(r, 0.01),
             gap: GapPolicy::DEFAULT,
             robust: None,
+            partial: true,
+            pass_through: false,
         })
     }
 
@@ -147,6 +151,8 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> KalmanParams
             initial_variance: SVector::from(initial_variance),
             gap: GapPolicy::DEFAULT,
             robust: None,
+            partial: true,
+            pass_through: false,
         })
     }
 
@@ -183,6 +189,32 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> KalmanParams
     #[must_use]
     pub fn without_robust(self) -> Self {
         Self { robust: None, ..self }
+    }
+
+    /// Whether a point with some coordinates missing updates with the measured ones (`true`, the default:
+    /// the measurement matrix restricted to the observed rows) or counts as missing as a whole (`false`).
+    #[must_use]
+    pub fn with_partial_measurements(self, partial: bool) -> Self {
+        Self { partial, ..self }
+    }
+
+    /// Pass-through output (default off): a coordinate that is measured and accepted is output as measured,
+    /// bit for bit, flagged [`Provenance::Measured`]; the filter still updates its state with it and outputs its
+    /// prediction only where a coordinate is missing or rejected. This is gap filling (completion) rather than
+    /// smoothing: use it for clean data with holes, not for jittery data.
+    #[must_use]
+    pub fn with_pass_through(self, pass_through: bool) -> Self {
+        Self { pass_through, ..self }
+    }
+
+    /// Whether partial measurements are used (see [`KalmanParams::with_partial_measurements`]).
+    pub const fn partial_measurements(&self) -> bool {
+        self.partial
+    }
+
+    /// Whether measured coordinates are passed through (see [`KalmanParams::with_pass_through`]).
+    pub const fn pass_through(&self) -> bool {
+        self.pass_through
     }
 
     /// The transition model.
@@ -296,26 +328,37 @@ impl Outcome {
 /// A linear Kalman filter of one 3D point, with state of `N` components per axis (position and `N - 1`
 /// derivatives for the default [`WienerProcess`] model).
 ///
-/// **Per-axis decoupling.** x, y and z share the models and the (isotropic) noise and are always measured
-/// together, so the `3N x 3N` covariance is block diagonal with three *identical* `N x N` blocks. The filter
-/// therefore keeps three state vectors and one covariance, and computes one gain per point: exactly the
-/// joint filter, at a third of the cost.
+/// **Per-axis decoupling.** x, y and z share the models and the (isotropic) noise, so the `3N x 3N` covariance
+/// is block diagonal with one `N x N` block per axis. The blocks stay *identical* while the three coordinates
+/// are always updated together; the filter then computes one covariance and one gain per point (exactly the
+/// joint filter, at a third of the cost). A coordinate that is missing or rejected alone (partial
+/// measurements, per-coordinate gating) makes the blocks differ; from then on each axis keeps its own block,
+/// until the next initialisation.
 ///
-/// **Step** (Joseph form, as filterpy's `KalmanFilter` and `adskalman-rs`):
+/// **Step** (Joseph form, as filterpy's `KalmanFilter` and `adskalman-rs`), for each axis `a`:
 ///
 /// ```text
-/// predict:  x = F(dt) x,   P = F P F' + Q(dt)
-/// update:   S = H P H' + R / c,   K = P H' / S,   x_a = x_a + K (z_a - H x_a)   (a = x, y, z)
-///           P = (I - K H) P (I - K H)' + K (R / c) K',   P = (P + P') / 2
+/// predict:  x_a = F(dt) x_a,   P_a = F P_a F' + Q(dt)
+/// update:   S_a = H P_a H' + R / c,   K_a = P_a H' / S_a,   x_a = x_a + K_a (z_a - H x_a)
+///           P_a = (I - K_a H) P_a (I - K_a H)' + K_a (R / c) K_a',   P_a = (P_a + P_a') / 2
 /// ```
 ///
-/// with `c` the sample's confidence. A point with any `NaN` coordinate, or a confidence that is not finite and
-/// positive, is missing: predict only, flagged [`Provenance::Predicted`], up to the [`GapPolicy`]'s `max_gap`;
-/// beyond it the output is `NaN` flagged [`Provenance::Missing`] and the next measurement re-initialises.
+/// with `c` the sample's confidence; the update runs on the measured (and accepted) coordinates only, which
+/// is the update with the measurement matrix restricted to the observed rows. A confidence that is not finite
+/// and positive, or (with [`KalmanParams::with_partial_measurements`]`(false)`) any `NaN` coordinate, makes
+/// the point missing: predict only, flagged [`Provenance::Predicted`], up to the [`GapPolicy`]'s `max_gap`;
+/// beyond it the output is `NaN` flagged [`Provenance::Missing`] and the next complete measurement
+/// re-initialises. A single coordinate missing for more than `max_gap` frames while the others are measured is
+/// held: its derivatives are set to zero (no extrapolation) and it stays flagged predicted.
 ///
-/// **Initialisation.** The first measurement (and the first after a long gap or a lock-out re-initialisation)
-/// sets the position, zero higher derivatives and `P = diag(initial_variance)`; its output is the measurement,
-/// flagged [`Provenance::Measured`]. Later updates are flagged [`Provenance::Filtered`].
+/// **Initialisation.** The first complete measurement (and the first after a long gap or a lock-out
+/// re-initialisation) sets the position, zero higher derivatives and `P = diag(initial_variance)`; its output
+/// is the measurement, flagged [`Provenance::Measured`]. Later updates are flagged [`Provenance::Filtered`]
+/// (or [`Provenance::Measured`] with pass-through).
+///
+/// **Flags.** [`Kalman::axis_flags`] gives one flag per coordinate; the point's flag
+/// ([`PointSample::flag`]) is the least trustworthy of them (rejected, then predicted, then filtered, then
+/// measured).
 ///
 /// `step` never allocates.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -324,24 +367,44 @@ pub struct Kalman<const N: usize, T = WienerProcess<N>, O = PositionObservation>
     h: SMatrix<f64, 1, N>,
     r: f64,
     x: [SVector<f64, N>; 3],
-    p: SMatrix<f64, N, N>,
+    p: [SMatrix<f64, N, N>; 3],
+    // The three covariance blocks are equal (then only the first is computed).
+    shared: bool,
     initialised: bool,
     clock: FrameClock,
     gap: GapState,
+    // Consecutive frames each coordinate was missing while the point was measured.
+    axis_gap: [u32; 3],
     rejections: u32,
     // Innovation and its variance of the last rejected point (consistency check of the lock-out guard).
     rejected_nu: [f64; 3],
     rejected_s: f64,
+    // Per-coordinate lock-out guard: run length, last rejected innovation and its variance, per axis.
+    axis_rejections: [u32; 3],
+    axis_rejected: [(f64, f64); 3],
     last: PointSample,
+    axis_flags: [Provenance; 3],
     // Transition and noise of the last distinct dt (a fixed frame rate computes them once).
     cached_dt: f64,
     f: SMatrix<f64, N, N>,
     q: SMatrix<f64, N, N>,
-    // Predicted covariance of the last linked step (input of the smoothers).
-    p_pred: SMatrix<f64, N, N>,
-    // Innovation variance S and squared Mahalanobis distance d^2 of the last measurement that reached the
-    // update (input of the likelihood in `tune`).
-    innovation: (f64, f64),
+    // Predicted covariance of the last linked step, per axis (input of the smoothers).
+    p_pred: [SMatrix<f64, N, N>; 3],
+    // Sum of ln S_a over the measured coordinates, the squared Mahalanobis distance d^2 over them, and their
+    // count, of the last measurement that reached the update (input of the likelihood in `tune`).
+    innovation: ([f64; 3], [bool; 3], f64),
+}
+
+/// Rank of a flag for the point's summary flag: higher is less trustworthy.
+const fn distrust(flag: Provenance) -> u8 {
+    match flag {
+        Provenance::Measured => 0,
+        Provenance::Filtered => 1,
+        Provenance::Filled => 2,
+        Provenance::Predicted => 3,
+        Provenance::Rejected => 4,
+        Provenance::Missing => 5,
+    }
 }
 
 impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T, O> {
@@ -352,19 +415,24 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
             r: params.observation.measurement_noise(),
             params,
             x: [SVector::zeros(); 3],
-            p: SMatrix::zeros(),
+            p: [SMatrix::zeros(); 3],
+            shared: true,
             initialised: false,
             clock: FrameClock::new(),
             gap: GapState::new(),
+            axis_gap: [0; 3],
             rejections: 0,
             rejected_nu: [0.0; 3],
             rejected_s: 0.0,
+            axis_rejections: [0; 3],
+            axis_rejected: [(0.0, 0.0); 3],
             last: PointSample::MISSING,
+            axis_flags: [Provenance::Missing; 3],
             cached_dt: f64::NAN,
             f: SMatrix::zeros(),
             q: SMatrix::zeros(),
-            p_pred: SMatrix::zeros(),
-            innovation: (f64::NAN, f64::NAN),
+            p_pred: [SMatrix::zeros(); 3],
+            innovation: ([f64::NAN; 3], [false; 3], f64::NAN),
         }
     }
 
@@ -392,9 +460,20 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         &self.x
     }
 
-    /// The covariance of each axis' state (the same for all three).
+    /// The covariance of the x axis' state; the same for all three axes while they are updated together (see
+    /// [`Kalman::axis_covariances`]).
     pub const fn covariance(&self) -> &SMatrix<f64, N, N> {
+        &self.p[0]
+    }
+
+    /// The covariance of each axis' state.
+    pub const fn axis_covariances(&self) -> &[SMatrix<f64, N, N>; 3] {
         &self.p
+    }
+
+    /// The flag of each output coordinate of the last step.
+    pub const fn axis_flags(&self) -> [Provenance; 3] {
+        self.axis_flags
     }
 
     /// The last transition `F` used by a predict.
@@ -402,15 +481,29 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         &self.f
     }
 
-    /// The predicted covariance `F P F' + Q` of the last predict.
-    pub(crate) const fn last_predicted_covariance(&self) -> &SMatrix<f64, N, N> {
+    /// The predicted covariances `F P_a F' + Q` of the last predict.
+    pub(crate) const fn last_predicted_covariances(&self) -> &[SMatrix<f64, N, N>; 3] {
         &self.p_pred
     }
 
-    /// `(S, d^2)` of the last predicted-and-measured step: the innovation variance per coordinate at the
-    /// sample's confidence and the point's squared Mahalanobis distance.
-    pub(crate) const fn last_innovation(&self) -> (f64, f64) {
+    /// `(S, measured, d^2)` of the last predicted-and-measured step: the innovation variance of each axis at
+    /// the sample's confidence, which coordinates were measured, and their squared Mahalanobis distance.
+    pub(crate) const fn last_innovation(&self) -> ([f64; 3], [bool; 3], f64) {
         self.innovation
+    }
+
+    /// Overwrites the position component (the first) of each axis' state, keeping the covariances: the
+    /// feedback of a constraint applied to the output (see [`super::KalmanDe`]). No effect without a state or
+    /// for a non-finite coordinate.
+    pub fn set_position(&mut self, xyz: [f64; 3]) {
+        if !self.initialised {
+            return;
+        }
+        for (x, v) in self.x.iter_mut().zip(xyz) {
+            if v.is_finite() {
+                x[0] = v;
+            }
+        }
     }
 
     /// The last output.
@@ -437,9 +530,28 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
             *x = SVector::zeros();
             x[0] = z;
         }
-        self.p = SMatrix::from_diagonal(&self.params.initial_variance);
+        self.p = [SMatrix::from_diagonal(&self.params.initial_variance); 3];
+        self.shared = true;
         self.initialised = true;
         self.rejections = 0;
+        self.axis_rejections = [0; 3];
+        self.axis_gap = [0; 3];
+    }
+
+    fn emit_init(&mut self, z: [f64; 3]) -> Outcome {
+        self.init(z);
+        self.axis_flags = [Provenance::Measured; 3];
+        self.last = PointSample {
+            xyz: z,
+            flag: Provenance::Measured,
+        };
+        Outcome::Init
+    }
+
+    fn emit_missing(&mut self) -> Outcome {
+        self.axis_flags = [Provenance::Missing; 3];
+        self.last = PointSample::MISSING;
+        Outcome::Empty
     }
 
     fn predict(&mut self, dt: f64) {
@@ -452,51 +564,66 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         for x in &mut self.x {
             *x = self.f * *x;
         }
-        let p = self.f * self.p * self.f.transpose() + self.q;
-        self.p = (p + p.transpose()) * 0.5;
+        let blocks = if self.shared { 1 } else { 3 };
+        for a in 0..blocks {
+            let p = self.f * self.p[a] * self.f.transpose() + self.q;
+            self.p[a] = (p + p.transpose()) * 0.5;
+        }
+        if self.shared {
+            self.p = [self.p[0]; 3];
+        }
         self.p_pred = self.p;
     }
 
-    /// Joseph-form update of the three axes with measurement variance `r` per coordinate.
-    fn update(&mut self, nu: [f64; 3], s: f64, r: f64) {
-        let ph = self.p * self.h.transpose();
+    /// Joseph-form update of covariance block `a` with measurement variance `r`; returns the gain.
+    fn update_block(&mut self, a: usize, r: f64) -> SVector<f64, N> {
+        let ph = self.p[a] * self.h.transpose();
+        let s = (self.h * ph)[0] + r;
         let k = ph / s;
-        for (x, nu) in self.x.iter_mut().zip(nu) {
-            *x += k * nu;
-        }
         let ikh = SMatrix::<f64, N, N>::identity() - k * self.h;
-        let p = ikh * self.p * ikh.transpose() + k * k.transpose() * r;
-        self.p = (p + p.transpose()) * 0.5;
+        let p = ikh * self.p[a] * ikh.transpose() + k * k.transpose() * r;
+        self.p[a] = (p + p.transpose()) * 0.5;
+        k
     }
 
     /// One step; returns what happened. `self.last` holds the output.
+    #[expect(
+        clippy::too_many_lines,
+        reason = "one measurement update: gates, lock-out guards, update and flags share their locals"
+    )]
     pub(crate) fn advance(&mut self, t_ns: i64, z: [f64; 3], confidence: f64) -> Outcome {
         let tick = self.clock.tick(t_ns);
         if tick == Tick::Stale {
             return Outcome::Stale;
         }
-        let measured = z.iter().all(|v| v.is_finite()) && confidence.is_finite() && confidence > 0.0;
+        let conf_ok = confidence.is_finite() && confidence > 0.0;
+        let seen = [
+            conf_ok && z[0].is_finite(),
+            conf_ok && z[1].is_finite(),
+            conf_ok && z[2].is_finite(),
+        ];
+        let complete = seen[0] && seen[1] && seen[2];
+        let measured = if self.params.partial {
+            seen[0] || seen[1] || seen[2]
+        } else {
+            complete
+        };
         let dt = match tick {
             Tick::Advance { dt } if self.initialised => dt,
             _ => {
                 // No state to predict from.
-                if measured {
+                if complete {
                     self.gap.measured();
-                    self.init(z);
-                    self.last = PointSample {
-                        xyz: z,
-                        flag: Provenance::Measured,
-                    };
-                    return Outcome::Init;
+                    return self.emit_init(z);
                 }
                 self.gap.missing(self.params.gap);
-                self.last = PointSample::MISSING;
-                return Outcome::Empty;
+                return self.emit_missing();
             }
         };
         self.predict(dt);
         if !measured {
             if self.gap.missing(self.params.gap) {
+                self.axis_flags = [Provenance::Predicted; 3];
                 self.last = PointSample {
                     xyz: self.position(),
                     flag: Provenance::Predicted,
@@ -504,61 +631,169 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
                 return Outcome::Predicted;
             }
             self.initialised = false;
-            self.last = PointSample::MISSING;
-            return Outcome::Empty;
+            return self.emit_missing();
         }
         self.gap.measured();
         let r = self.r / confidence;
-        let hph = (self.h * self.p * self.h.transpose())[0];
         let pred = self.position();
-        let nu = [z[0] - pred[0], z[1] - pred[1], z[2] - pred[2]];
-        let mut r_eff = r;
-        let d2 = (nu[0] * nu[0] + nu[1] * nu[1] + nu[2] * nu[2]) / (hph + r);
-        self.innovation = (hph + r, d2);
+        let mut nu = [0.0; 3];
+        let mut s = [(self.h * self.p[0] * self.h.transpose())[0] + r; 3];
+        if !self.shared {
+            for (s, p) in s.iter_mut().zip(&self.p).skip(1) {
+                *s = (self.h * p * self.h.transpose())[0] + r;
+            }
+        }
+        let (mut d2, mut m) = (0.0, 0u32);
+        for a in 0..3 {
+            if seen[a] {
+                nu[a] = z[a] - pred[a];
+                d2 += nu[a] * nu[a] / s[a];
+                m += 1;
+            }
+        }
+        self.innovation = (s, seen, d2);
+        let mut use_axis = seen;
+        let mut rejected = [false; 3];
+        let mut r_eff = [r; 3];
         if let Some(robust) = self.params.robust {
-            if d2 > robust.gate_threshold() {
-                // A run of rejections counts only while consecutive innovations agree (a persistent offset).
-                let s_now = hph + r;
-                let consistent = self.rejections > 0 && {
-                    let dn = [
-                        nu[0] - self.rejected_nu[0],
-                        nu[1] - self.rejected_nu[1],
-                        nu[2] - self.rejected_nu[2],
-                    ];
-                    (dn[0] * dn[0] + dn[1] * dn[1] + dn[2] * dn[2]) / (s_now + self.rejected_s)
-                        <= robust.gate_threshold()
-                };
-                if consistent && self.rejections >= robust.max_rejections() {
-                    self.init(z);
-                    self.last = PointSample {
-                        xyz: z,
-                        flag: Provenance::Measured,
+            let point_gate = robust.gate_threshold_dof(m as usize);
+            // Per-coordinate mode: a point that fails its gate is blamed on the coordinates that fail theirs.
+            let mut blamed = [false; 3];
+            if robust.is_per_coordinate() && d2 > point_gate {
+                let gate = robust.gate_threshold_dof(1);
+                for a in 0..3 {
+                    blamed[a] = seen[a] && nu[a] * nu[a] / s[a] > gate;
+                }
+            }
+            if blamed.iter().any(|&b| b) {
+                let gate = robust.gate_threshold_dof(1);
+                for a in 0..3 {
+                    if !blamed[a] {
+                        if seen[a] {
+                            self.axis_rejections[a] = 0;
+                        }
+                        continue;
+                    }
+                    let (prev_nu, prev_s) = self.axis_rejected[a];
+                    let dn = nu[a] - prev_nu;
+                    let consistent = self.axis_rejections[a] > 0 && dn * dn / (s[a] + prev_s) <= gate;
+                    if consistent && complete && self.axis_rejections[a] >= robust.max_rejections() {
+                        // A persistent offset on this axis: re-initialise, as the point gate does.
+                        return self.emit_init(z);
+                    }
+                    self.axis_rejections[a] = if consistent {
+                        self.axis_rejections[a].saturating_add(1)
+                    } else {
+                        1
                     };
-                    return Outcome::Init;
+                    self.axis_rejected[a] = (nu[a], s[a]);
+                    use_axis[a] = false;
+                    rejected[a] = true;
+                }
+                self.rejections = 0;
+            } else if d2 > point_gate {
+                // A run of rejections counts only while consecutive innovations agree (a persistent offset).
+                let s_now = s[0].max(s[1]).max(s[2]);
+                let consistent = self.rejections > 0 && {
+                    let mut dn2 = 0.0;
+                    for a in 0..3 {
+                        if seen[a] {
+                            let dn = nu[a] - self.rejected_nu[a];
+                            dn2 += dn * dn;
+                        }
+                    }
+                    dn2 / (s_now + self.rejected_s) <= point_gate
+                };
+                if consistent && complete && self.rejections >= robust.max_rejections() {
+                    return self.emit_init(z);
                 }
                 self.rejections = if consistent { self.rejections + 1 } else { 1 };
                 self.rejected_nu = nu;
                 self.rejected_s = s_now;
-                self.last = PointSample {
-                    xyz: pred,
-                    flag: Provenance::Rejected,
-                };
-                return Outcome::Rejected;
+                use_axis = [false; 3];
+                rejected = seen;
+            } else {
+                self.rejections = 0;
+                self.axis_rejections = [0; 3];
+                if let Some(k) = robust.huber_threshold()
+                    && !robust.is_per_coordinate()
+                {
+                    let d = libm::sqrt(d2);
+                    if d > k {
+                        r_eff = [r * d / k; 3];
+                    }
+                }
             }
-            self.rejections = 0;
-            if let Some(k) = robust.huber_threshold() {
-                let d = libm::sqrt(d2);
-                if d > k {
-                    r_eff = r * d / k;
+            // Per-coordinate mode: each kept coordinate gets the Huber weight of its own distance.
+            if robust.is_per_coordinate()
+                && let Some(k) = robust.huber_threshold()
+            {
+                for a in 0..3 {
+                    if use_axis[a] {
+                        let d = libm::fabs(nu[a]) / libm::sqrt(s[a]);
+                        if d > k {
+                            r_eff[a] = r * d / k;
+                        }
+                    }
                 }
             }
         }
-        self.update(nu, hph + r_eff, r_eff);
-        self.last = PointSample {
-            xyz: self.position(),
-            flag: Provenance::Filtered,
-        };
-        Outcome::Updated
+        // Update: once for all three axes while their covariances agree, else per axis.
+        let all_alike = use_axis[0]
+            && use_axis[1]
+            && use_axis[2]
+            && r_eff[0].to_bits() == r_eff[1].to_bits()
+            && r_eff[0].to_bits() == r_eff[2].to_bits();
+        if self.shared && all_alike {
+            let k = self.update_block(0, r_eff[0]);
+            for (x, nu) in self.x.iter_mut().zip(nu) {
+                *x += k * nu;
+            }
+            self.p = [self.p[0]; 3];
+        } else if use_axis.iter().any(|&u| u) {
+            self.shared = false;
+            for a in 0..3 {
+                if use_axis[a] {
+                    let k = self.update_block(a, r_eff[a]);
+                    self.x[a] += k * nu[a];
+                }
+            }
+        }
+        let mut xyz = self.position();
+        let mut flag = Provenance::Measured;
+        for a in 0..3 {
+            self.axis_flags[a] = if use_axis[a] {
+                self.axis_gap[a] = 0;
+                if self.params.pass_through {
+                    xyz[a] = z[a];
+                    Provenance::Measured
+                } else {
+                    Provenance::Filtered
+                }
+            } else if rejected[a] {
+                self.axis_gap[a] = 0;
+                xyz[a] = pred[a];
+                Provenance::Rejected
+            } else {
+                self.axis_gap[a] = self.axis_gap[a].saturating_add(1);
+                if self.axis_gap[a] > self.params.gap.max_gap {
+                    // Hold a coordinate missing for too long: no extrapolation.
+                    for d in 1..N {
+                        self.x[a][d] = 0.0;
+                    }
+                }
+                Provenance::Predicted
+            };
+            if distrust(self.axis_flags[a]) > distrust(flag) {
+                flag = self.axis_flags[a];
+            }
+        }
+        self.last = PointSample { xyz, flag };
+        if use_axis.iter().any(|&u| u) {
+            Outcome::Updated
+        } else {
+            Outcome::Rejected
+        }
     }
 }
 
@@ -572,11 +807,15 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> PointFilter 
         // The clock forgets its last timestamp but keeps the stale counter (the trait's contract).
         self.clock.reset();
         self.x = [SVector::zeros(); 3];
-        self.p = SMatrix::zeros();
+        self.p = [SMatrix::zeros(); 3];
+        self.shared = true;
         self.initialised = false;
         self.gap = GapState::new();
+        self.axis_gap = [0; 3];
         self.rejections = 0;
+        self.axis_rejections = [0; 3];
         self.last = PointSample::MISSING;
+        self.axis_flags = [Provenance::Missing; 3];
     }
 
     fn stale_timestamps(&self) -> u64 {

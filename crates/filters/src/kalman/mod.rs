@@ -12,9 +12,13 @@
 //! * [`RobustParams`]: chi-square innovation gate, Huber update, lock-out guard (module [`robust`]).
 //! * [`rts_smooth`] (offline, `alloc`) and [`FixedLag`] (online, look-ahead `L` frames): RTS smoothing
 //!   (module [`rts`]).
+//! * [`KalmanDe`] (`alloc`): a bank of filters whose outputs are corrected towards bone lengths by
+//!   differential evolution with feedback (Das et al.), the survey's hybrid comparison method.
 //!
 //! Nothing allocates after construction; state lives in `nalgebra` `SMatrix<f64, N, N>` on the stack.
 
+#[cfg(feature = "alloc")]
+mod de;
 pub mod ekf;
 mod fixed_lag;
 mod linear;
@@ -25,6 +29,8 @@ pub mod tobit;
 mod tune;
 pub mod ukf;
 
+#[cfg(feature = "alloc")]
+pub use de::{DeParams, KalmanDe};
 pub use ekf::{
     Ekf, JacobianModel, NonlinearModel, ObserverError, SEGMENT_MEASUREMENTS, SEGMENT_STATES, SegmentCv,
     Update,

@@ -35,6 +35,24 @@
 //! (otherwise the run restarts at 1); after `max_rejections` such consistent rejections, the next consistent
 //! gate failure re-initialises the filter at that measurement (flag [`crate::Provenance::Measured`]), exactly as
 //! after a long gap. Random outliers therefore never re-initialise the filter onto an outlier.
+//!
+//! **Per-coordinate mode** ([`RobustParams::per_coordinate`]). When errors strike single coordinates (the
+//! survey's high-error jitter replaces each coordinate's error independently with probability 0.1), rejecting
+//! the whole point throws away the good coordinates. A point that fails the gate above is then blamed on the
+//! coordinates whose own test fails, chi-square with 1 degree of freedom (each axis has its own covariance
+//! block `P_a`):
+//!
+//! ```text
+//! d^2 > chi2_m(p)  and  d_a^2 = nu_a^2 / S_a > chi2_1(p),   S_a = H P_a H' + R / confidence  =>  reject axis a
+//! ```
+//!
+//! (`m` is the number of measured coordinates). The kept coordinates update with the measurement matrix
+//! restricted to them (the axes are decoupled, so this is the exact update given the kept rows), each with
+//! the Huber weight of its own distance, `R_eff,a = R / confidence * max(1, d_a / k)`, `k = sqrt(chi2_1(0.95))
+//! = 1.96` (a point that passes the gate gets these per-coordinate weights too). A point that fails the gate with no coordinate to blame is rejected
+//! whole. Testing coordinates only once the point fails keeps the filter on fast motion, where a 1-dof gate
+//! alone rejects the lagging coordinate again and again. The lock-out guard runs per axis on the 1-D
+//! innovations (`|nu_k - nu_(k-1)|^2 / (S_k + S_(k-1)) <= chi2_1(p)`) and re-initialises the point as above.
 
 use crate::ParamError;
 
@@ -42,9 +60,11 @@ use crate::ParamError;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobustParams {
     gate_probability: Option<f64>,
-    gate_threshold: f64,
+    // chi2_m(p) for m = 1, 2, 3 measured coordinates (`+inf` without a gate).
+    gate_thresholds: [f64; 3],
     huber_threshold: Option<f64>,
     max_rejections: u32,
+    per_coordinate: bool,
 }
 
 impl RobustParams {
@@ -62,9 +82,26 @@ impl RobustParams {
         let p = ParamError::check_range("gate_probability", gate_probability, 0.5, 1.0 - 1e-12)?;
         Ok(Self {
             gate_probability: Some(p),
-            gate_threshold: chi2_quantile(3, p),
+            gate_thresholds: [chi2_quantile(1, p), chi2_quantile(2, p), chi2_quantile(3, p)],
             huber_threshold: Some(libm::sqrt(chi2_quantile(3, 0.95))),
             max_rejections: Self::DEFAULT_MAX_REJECTIONS,
+            per_coordinate: false,
+        })
+    }
+
+    /// A per-coordinate robust update (see the module docs): a point that fails the chi-square gate at
+    /// `gate_probability` is blamed on the coordinates that fail their own gate, `chi2_1(gate_probability)`;
+    /// only those are rejected and the others update, each with the Huber weight of its own distance at the
+    /// threshold `sqrt(chi2_1(0.95)) = 1.96`. Lock-out guard as [`RobustParams::new`], counted per coordinate. Suited to errors that strike one coordinate at a time (the survey's
+    /// high-error jitter).
+    ///
+    /// # Errors
+    /// [`ParamError::OutOfRange`] if `gate_probability` is not in `[0.5, 1 - 1e-12]`.
+    pub fn per_coordinate(gate_probability: f64) -> Result<Self, ParamError> {
+        Ok(Self {
+            huber_threshold: Some(libm::sqrt(chi2_quantile(1, 0.95))),
+            per_coordinate: true,
+            ..Self::new(gate_probability)?
         })
     }
 
@@ -75,9 +112,10 @@ impl RobustParams {
     pub fn huber_only(k: f64) -> Result<Self, ParamError> {
         Ok(Self {
             gate_probability: None,
-            gate_threshold: f64::INFINITY,
+            gate_thresholds: [f64::INFINITY; 3],
             huber_threshold: Some(ParamError::check_positive("huber_threshold", k)?),
             max_rejections: Self::DEFAULT_MAX_REJECTIONS,
+            per_coordinate: false,
         })
     }
 
@@ -116,9 +154,24 @@ impl RobustParams {
         self.gate_probability
     }
 
-    /// The gate threshold on `d^2` (`chi2_3(p)`), `+inf` without a gate.
+    /// The gate threshold on `d^2` of a whole point (`chi2_3(p)`), `+inf` without a gate.
     pub const fn gate_threshold(&self) -> f64 {
-        self.gate_threshold
+        self.gate_thresholds[2]
+    }
+
+    /// The gate threshold on `d^2` of `m` measured coordinates (`chi2_m(p)`, `m` in 1..=3), `+inf` without a
+    /// gate.
+    ///
+    /// # Panics
+    /// If `m` is not 1, 2 or 3 (a caller bug).
+    #[track_caller]
+    pub const fn gate_threshold_dof(&self, m: usize) -> f64 {
+        self.gate_thresholds[m - 1]
+    }
+
+    /// Whether each coordinate is gated and down-weighted on its own ([`RobustParams::per_coordinate`]).
+    pub const fn is_per_coordinate(&self) -> bool {
+        self.per_coordinate
     }
 
     /// The Huber threshold `k`, if Huber down-weighting is used.

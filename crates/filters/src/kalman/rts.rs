@@ -40,23 +40,20 @@ pub(crate) fn smoother_gain<const N: usize>(
     Some(ct.transpose())
 }
 
-/// One backward RTS step (see the module docs). Returns `None` when the predicted covariance is singular.
+/// One backward RTS step of one axis (see the module docs). Returns `None` when the predicted covariance is
+/// singular.
 #[cfg(feature = "alloc")]
 pub(crate) fn backward_step<const N: usize>(
-    x: &[SVector<f64, N>; 3],
+    x: &SVector<f64, N>,
     p: &SMatrix<f64, N, N>,
     f: &SMatrix<f64, N, N>,
     p_pred: &SMatrix<f64, N, N>,
-    xs_next: &[SVector<f64, N>; 3],
+    xs_next: &SVector<f64, N>,
     ps_next: &SMatrix<f64, N, N>,
-) -> Option<([SVector<f64, N>; 3], SMatrix<f64, N, N>)> {
+) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>)> {
     let c = smoother_gain(p, f, p_pred)?;
-    let ct = c.transpose();
-    let mut xs = *x;
-    for ((xs, x), xn) in xs.iter_mut().zip(x).zip(xs_next) {
-        *xs = x + c * (xn - f * x);
-    }
-    let ps = p + c * (ps_next - p_pred) * ct;
+    let xs = x + c * (xs_next - f * x);
+    let ps = p + c * (ps_next - p_pred) * c.transpose();
     Some((xs, (ps + ps.transpose()) * 0.5))
 }
 
@@ -122,8 +119,8 @@ mod offline {
         pub flags: Vec<Provenance>,
         /// Smoothed states per axis (`NaN` where missing).
         pub states: Vec<[SVector<f64, N>; 3]>,
-        /// Smoothed covariance of each axis' state (`NaN` where missing).
-        pub covariances: Vec<SMatrix<f64, N, N>>,
+        /// Smoothed covariance of each axis' state, x, y, z (`NaN` where missing).
+        pub covariances: Vec<[SMatrix<f64, N, N>; 3]>,
     }
 
     /// Runs the [`Kalman`] filter with `params` forward over one point's whole sequence, then the RTS backward
@@ -169,7 +166,7 @@ mod offline {
         let mut kf = Kalman::new(params.clone());
         let h = params.observation().observation();
         let nan_x = [SVector::<f64, N>::repeat(f64::NAN); 3];
-        let nan_p = SMatrix::<f64, N, N>::repeat(f64::NAN);
+        let nan_p = [SMatrix::<f64, N, N>::repeat(f64::NAN); 3];
         let mut outcomes = Vec::with_capacity(n);
         let mut flags = Vec::with_capacity(n);
         let mut states = Vec::with_capacity(n);
@@ -186,10 +183,10 @@ mod offline {
                 covariances.push(nan_p);
             } else {
                 states.push(*kf.states());
-                covariances.push(*kf.covariance());
+                covariances.push(*kf.axis_covariances());
             }
             transitions.push(*kf.last_transition());
-            predicted.push(*kf.last_predicted_covariance());
+            predicted.push(*kf.last_predicted_covariances());
         }
         let mut later_measured = false;
         for k in (0..n).rev() {
@@ -200,16 +197,18 @@ mod offline {
             let linked_next = k + 1 < n && outcomes[k + 1].linked();
             if linked_next {
                 later_measured |= outcomes[k + 1].measured();
-                if let Some((xs, ps)) = backward_step(
-                    &states[k],
-                    &covariances[k],
-                    &transitions[k + 1],
-                    &predicted[k + 1],
-                    &states[k + 1],
-                    &covariances[k + 1],
-                ) {
-                    states[k] = xs;
-                    covariances[k] = ps;
+                for a in 0..3 {
+                    if let Some((xs, ps)) = backward_step(
+                        &states[k][a],
+                        &covariances[k][a],
+                        &transitions[k + 1],
+                        &predicted[k + 1][a],
+                        &states[k + 1][a],
+                        &covariances[k + 1][a],
+                    ) {
+                        states[k][a] = xs;
+                        covariances[k][a] = ps;
+                    }
                 }
             } else {
                 later_measured = false;

@@ -7,8 +7,10 @@
 //! Models and the Kalman Filter*, section 3.4), so over every point and every predicted-and-measured frame
 //!
 //! ```text
-//! ln L(q, r) = -1/2 sum_(frames, points) ( 3 ln(2 pi S) + d^2 ),    d^2 = (nu_x^2 + nu_y^2 + nu_z^2) / S
+//! ln L(q, r) = -1/2 sum_(frames, points) sum_(measured a) ( ln(2 pi S_a) + nu_a^2 / S_a )
 //! ```
+//!
+//! (`S_a` is the same for the three coordinates while they are measured together.)
 //!
 //! `ln L` is maximised over `ln q` by golden-section search (Kiefer 1953) on `[ln q_min, ln q_max]`; with
 //! [`TuneOptions::with_measurement_noise`] the search alternates between `ln q` and `ln r` (coordinate ascent)
@@ -168,8 +170,14 @@ pub fn innovation_log_likelihood<const N: usize>(
             let i = (k * points + j) * 3;
             let z = [frames[i], frames[i + 1], frames[i + 2]];
             if kf.advance(t, z, 1.0) == Outcome::Updated {
-                let (s, d2) = kf.last_innovation();
-                ll -= 0.5 * (3.0 * (ln_2pi + libm::log(s)) + d2);
+                let (s, seen, d2) = kf.last_innovation();
+                let mut terms = d2;
+                for (s, seen) in s.iter().zip(seen) {
+                    if seen {
+                        terms += ln_2pi + libm::log(*s);
+                    }
+                }
+                ll -= 0.5 * terms;
                 count += 1;
             }
         }

@@ -7,7 +7,7 @@ are ``NaN``. Every function is a thin wrapper over the Rust library ``skelfilt``
 from __future__ import annotations
 
 from . import filters, metrics, noise
-from ._skelfilt import Motion, Pipeline, __version__, read, write
+from ._skelfilt import Butterworth, Motion, Pipeline, __version__, read, write
 from .filters import (
     Kalman,
     OneEuro,
@@ -29,6 +29,7 @@ from .filters import (
 )
 
 __all__ = [
+    "Butterworth",
     "Kalman",
     "Motion",
     "OneEuro",

@@ -1,10 +1,10 @@
 import os
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union, final, overload
+from typing import Any, Dict, List, Literal, Optional, Sequence, Tuple, Union, final, overload
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["__version__", "Motion", "Pipeline", "read", "write", "_savgol_segments", "_streaming_lowrank", "corrupt_array", "score"]
+__all__ = ["__version__", "Motion", "Pipeline", "Butterworth", "read", "write", "_savgol_segments", "_streaming_lowrank", "_butterworth_complete", "_savgol_complete", "corrupt_array", "score"]
 
 __version__: str
 
@@ -59,7 +59,12 @@ def score(
     bones: Optional[List[Tuple[int, int]]] = None,
 ) -> Dict[str, Any]: ...
 
-def read(path: Union[str, os.PathLike[str]]) -> Motion: ...
+def read(
+    path: Union[str, os.PathLike[str]],
+    *,
+    stream: Optional[int] = None,
+    channel: Literal["raw", "refined"] = "raw",
+) -> Motion: ...
 def write(path: Union[str, os.PathLike[str]], motion: Motion) -> None: ...
 
 @final
@@ -98,13 +103,83 @@ class Pipeline:
         *,
         rate: Optional[float] = None,
         timestamps: Optional[Sequence[int]] = None,
-        return_flags: bool = False,
-    ) -> Any: ...
+        return_flags: Literal[False] = False,
+    ) -> npt.NDArray[np.float64]: ...
+    @overload
+    def run(
+        self,
+        x: npt.ArrayLike,
+        *,
+        rate: Optional[float] = None,
+        timestamps: Optional[Sequence[int]] = None,
+        return_flags: Literal[True],
+    ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]: ...
+    @overload
+    def run(
+        self,
+        x: npt.ArrayLike,
+        *,
+        rate: Optional[float] = None,
+        timestamps: Optional[Sequence[int]] = None,
+        return_flags: bool,
+    ) -> Union[npt.NDArray[np.float64], Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]]: ...
     def update(
         self, frame: npt.ArrayLike, t_ns: Optional[int] = None, *, confidence: Optional[npt.ArrayLike] = None
     ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]: ...
     def reset(self) -> None: ...
 
+@final
+class Butterworth:
+    def __new__(
+        cls, *, fs: float, cutoff: float, order: int = 4, max_gap: Optional[int] = None
+    ) -> Butterworth: ...
+    @overload
+    def update(
+        self,
+        frame: npt.ArrayLike,
+        t_ns: Optional[int] = None,
+        *,
+        out: Optional[npt.NDArray[np.float64]] = None,
+        return_flags: Literal[False] = False,
+    ) -> npt.NDArray[np.float64]: ...
+    @overload
+    def update(
+        self,
+        frame: npt.ArrayLike,
+        t_ns: Optional[int] = None,
+        *,
+        out: Optional[npt.NDArray[np.float64]] = None,
+        return_flags: Literal[True],
+    ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]: ...
+    @overload
+    def update(
+        self,
+        frame: npt.ArrayLike,
+        t_ns: Optional[int] = None,
+        *,
+        out: Optional[npt.NDArray[np.float64]] = None,
+        return_flags: bool,
+    ) -> Union[npt.NDArray[np.float64], Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]]: ...
+    def reset(self) -> None: ...
+    @property
+    def stale_timestamps(self) -> int: ...
+
+@overload
+def _butterworth_complete(
+    x: npt.ArrayLike, *, fs: float, cutoff: float, order: int, return_flags: Literal[False] = False
+) -> Optional[npt.NDArray[np.float64]]: ...
+@overload
+def _butterworth_complete(
+    x: npt.ArrayLike, *, fs: float, cutoff: float, order: int, return_flags: bool
+) -> Optional[Union[npt.NDArray[np.float64], Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]]]: ...
+@overload
+def _savgol_complete(
+    x: npt.ArrayLike, *, window: int, polyorder: int, deriv: int, fs: float, return_flags: Literal[False] = False
+) -> Optional[npt.NDArray[np.float64]]: ...
+@overload
+def _savgol_complete(
+    x: npt.ArrayLike, *, window: int, polyorder: int, deriv: int, fs: float, return_flags: bool
+) -> Optional[Union[npt.NDArray[np.float64], Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]]]: ...
 def _savgol_segments(
     x: npt.ArrayLike, *, window: int, polyorder: int, deriv: int, fs: float, max_gap: int
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8]]: ...

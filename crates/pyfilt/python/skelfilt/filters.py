@@ -7,6 +7,9 @@ and shape ``(T,)``, ``(T, D)`` or ``(T, J, 3)``; ``NaN`` marks a missing sample.
 the input's shape, or ``(values, flags)`` with ``return_flags=True`` (uint8 provenance codes: 0 measured,
 1 filtered, 2 filled, 3 predicted, 4 rejected, 5 missing).
 
+Online objects filter one frame per ``update`` call: ``Butterworth`` (compiled, with ``out=`` to fill an array in
+place and flags only with ``return_flags=True``), ``OneEuro`` and ``Kalman`` (one-stage online pipelines).
+
 Lengths (``measurement_std``, noise levels) are in metres: give ``units="mm"`` for millimetre data. ``max_gap`` is
 in frames.
 """
@@ -16,13 +19,13 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from typing import Any, Dict, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Literal, Optional, Sequence, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
 
 from . import _skelfilt
-from ._skelfilt import Pipeline
+from ._skelfilt import Butterworth, Pipeline
 
 __all__ = [
     "butterworth",
@@ -41,6 +44,7 @@ __all__ = [
     "rpca",
     "truncated_svd",
     "stage_toml",
+    "Butterworth",
     "OneEuro",
     "Kalman",
 ]
@@ -96,6 +100,39 @@ def _opt_float(v: Optional[float]) -> Optional[float]:
     return None if v is None else float(v)
 
 
+@overload
+def butterworth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    cutoff: float,
+    order: int = 4,
+    zero_phase: bool = True,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def butterworth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    cutoff: float,
+    order: int = 4,
+    zero_phase: bool = True,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def butterworth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    cutoff: float,
+    order: int = 4,
+    zero_phase: bool = True,
+    max_gap: Optional[int] = None,
+    return_flags: bool,
+) -> Result: ...
 def butterworth(
     x: npt.ArrayLike,
     *,
@@ -112,10 +149,50 @@ def butterworth(
     segment; gaps up to ``max_gap`` frames (default 0) are filled (cubic) and filtered through. ``zero_phase=False``
     is the causal filter (``scipy.signal.sosfilt`` from ``sosfilt_zi(sos) * x[0]``), bridging gaps up to
     ``max_gap`` frames (default 10)."""
+    if zero_phase:
+        # Complete data: one call over all channels; data with gaps (or bad parameters) go through the pipeline.
+        complete = _skelfilt._butterworth_complete(
+            x, fs=float(fs), cutoff=float(cutoff), order=order, return_flags=return_flags
+        )
+        if complete is not None:
+            return complete
     params = {"cutoff_hz": float(cutoff), "order": order, "zero_phase": zero_phase, "max_gap": max_gap}
     return _run(x, "butterworth", params, fs=float(fs), return_flags=return_flags)
 
 
+@overload
+def savgol(
+    x: npt.ArrayLike,
+    *,
+    window: int,
+    order: int,
+    deriv: int = 0,
+    fs: Optional[float] = None,
+    max_gap: int = 0,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def savgol(
+    x: npt.ArrayLike,
+    *,
+    window: int,
+    order: int,
+    deriv: int = 0,
+    fs: Optional[float] = None,
+    max_gap: int = 0,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def savgol(
+    x: npt.ArrayLike,
+    *,
+    window: int,
+    order: int,
+    deriv: int = 0,
+    fs: Optional[float] = None,
+    max_gap: int = 0,
+    return_flags: bool,
+) -> Result: ...
 def savgol(
     x: npt.ArrayLike,
     *,
@@ -130,6 +207,11 @@ def savgol(
     axis=0, mode='interp')``) over each segment; gaps up to ``max_gap`` frames are filled (cubic) first.
     Derivatives are per second when ``fs`` is given, per frame otherwise."""
     rate = 1.0 if fs is None else float(fs)
+    complete = _skelfilt._savgol_complete(
+        x, window=window, polyorder=order, deriv=deriv, fs=rate, return_flags=return_flags
+    )
+    if complete is not None:
+        return complete
     if deriv == 0:
         params = {"window": window, "polyorder": order, "centred": True, "max_gap": max_gap}
         return _run(x, "savgol", params, fs=rate, return_flags=return_flags)
@@ -139,6 +221,45 @@ def savgol(
     return (values, flags) if return_flags else values
 
 
+@overload
+def one_euro(
+    x: npt.ArrayLike,
+    *,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    min_cutoff: float = 1.0,
+    beta: float = 0.0,
+    d_cutoff: float = 1.0,
+    max_gap: Optional[int] = None,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def one_euro(
+    x: npt.ArrayLike,
+    *,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    min_cutoff: float = 1.0,
+    beta: float = 0.0,
+    d_cutoff: float = 1.0,
+    max_gap: Optional[int] = None,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def one_euro(
+    x: npt.ArrayLike,
+    *,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    min_cutoff: float = 1.0,
+    beta: float = 0.0,
+    d_cutoff: float = 1.0,
+    max_gap: Optional[int] = None,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def one_euro(
     x: npt.ArrayLike,
     *,
@@ -188,6 +309,57 @@ def _kalman_params(
     }
 
 
+@overload
+def kalman(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def kalman(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def kalman(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def kalman(
     x: npt.ArrayLike,
     *,
@@ -213,6 +385,57 @@ def kalman(
     return _run(x, "kalman", params, fs=float(fs), timestamps=timestamps, units=units, return_flags=return_flags)
 
 
+@overload
+def rts_smooth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def rts_smooth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def rts_smooth(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    order: int = 1,
+    measurement_std: float = 0.01,
+    bandwidth_hz: float = 6.0,
+    process_noise: Optional[float] = None,
+    gate_probability: Optional[float] = None,
+    huber: bool = True,
+    max_rejections: int = 5,
+    max_gap: Optional[int] = None,
+    timestamps: Timestamps = None,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def rts_smooth(
     x: npt.ArrayLike,
     *,
@@ -236,6 +459,42 @@ def rts_smooth(
     return _run(x, "rts", params, fs=float(fs), timestamps=timestamps, units=units, return_flags=return_flags)
 
 
+@overload
+def fill_gaps(
+    x: npt.ArrayLike,
+    *,
+    method: str = "cubic",
+    max_gap: int = 10,
+    edges: str = "leave",
+    neighbours: Optional[int] = None,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def fill_gaps(
+    x: npt.ArrayLike,
+    *,
+    method: str = "cubic",
+    max_gap: int = 10,
+    edges: str = "leave",
+    neighbours: Optional[int] = None,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def fill_gaps(
+    x: npt.ArrayLike,
+    *,
+    method: str = "cubic",
+    max_gap: int = 10,
+    edges: str = "leave",
+    neighbours: Optional[int] = None,
+    fs: Optional[float] = None,
+    timestamps: Timestamps = None,
+    return_flags: bool,
+) -> Result: ...
 def fill_gaps(
     x: npt.ArrayLike,
     *,
@@ -254,6 +513,33 @@ def fill_gaps(
     return _run(x, "fill", params, fs=_opt_float(fs), timestamps=timestamps, return_flags=return_flags)
 
 
+@overload
+def hampel(
+    x: npt.ArrayLike,
+    *,
+    window: int = 7,
+    n_sigmas: float = 3.0,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def hampel(
+    x: npt.ArrayLike,
+    *,
+    window: int = 7,
+    n_sigmas: float = 3.0,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def hampel(
+    x: npt.ArrayLike,
+    *,
+    window: int = 7,
+    n_sigmas: float = 3.0,
+    max_gap: Optional[int] = None,
+    return_flags: bool,
+) -> Result: ...
 def hampel(
     x: npt.ArrayLike,
     *,
@@ -268,6 +554,39 @@ def hampel(
     return _run(x, "hampel", params, fs=None, return_flags=return_flags)
 
 
+@overload
+def gaussian(
+    x: npt.ArrayLike,
+    *,
+    sigma: float,
+    fs: Optional[float] = None,
+    degree: int = 2,
+    truncate: float = 3.0,
+    fill_missing: bool = False,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def gaussian(
+    x: npt.ArrayLike,
+    *,
+    sigma: float,
+    fs: Optional[float] = None,
+    degree: int = 2,
+    truncate: float = 3.0,
+    fill_missing: bool = False,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def gaussian(
+    x: npt.ArrayLike,
+    *,
+    sigma: float,
+    fs: Optional[float] = None,
+    degree: int = 2,
+    truncate: float = 3.0,
+    fill_missing: bool = False,
+    return_flags: bool,
+) -> Result: ...
 def gaussian(
     x: npt.ArrayLike,
     *,
@@ -285,6 +604,18 @@ def gaussian(
     return _run(x, "gaussian", params, fs=_opt_float(fs), return_flags=return_flags)
 
 
+@overload
+def sma(
+    x: npt.ArrayLike, *, window: int = 5, max_gap: Optional[int] = None, return_flags: Literal[False] = False
+) -> Array: ...
+@overload
+def sma(
+    x: npt.ArrayLike, *, window: int = 5, max_gap: Optional[int] = None, return_flags: Literal[True]
+) -> Tuple[Array, Flags]: ...
+@overload
+def sma(
+    x: npt.ArrayLike, *, window: int = 5, max_gap: Optional[int] = None, return_flags: bool
+) -> Result: ...
 def sma(
     x: npt.ArrayLike, *, window: int = 5, max_gap: Optional[int] = None, return_flags: bool = False
 ) -> Result:
@@ -292,6 +623,36 @@ def sma(
     return _run(x, "sma", {"window": window, "max_gap": max_gap}, fs=None, return_flags=return_flags)
 
 
+@overload
+def ema(
+    x: npt.ArrayLike,
+    *,
+    alpha: Optional[float] = None,
+    time_constant_s: Optional[float] = None,
+    fs: Optional[float] = None,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def ema(
+    x: npt.ArrayLike,
+    *,
+    alpha: Optional[float] = None,
+    time_constant_s: Optional[float] = None,
+    fs: Optional[float] = None,
+    max_gap: Optional[int] = None,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def ema(
+    x: npt.ArrayLike,
+    *,
+    alpha: Optional[float] = None,
+    time_constant_s: Optional[float] = None,
+    fs: Optional[float] = None,
+    max_gap: Optional[int] = None,
+    return_flags: bool,
+) -> Result: ...
 def ema(
     x: npt.ArrayLike,
     *,
@@ -306,6 +667,45 @@ def ema(
     return _run(x, "ema", params, fs=_opt_float(fs), return_flags=return_flags)
 
 
+@overload
+def holt(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    smoothing: float = 0.5,
+    correction: float = 0.5,
+    prediction: float = 0.5,
+    jitter_radius: float = 0.05,
+    max_deviation_radius: float = 0.04,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def holt(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    smoothing: float = 0.5,
+    correction: float = 0.5,
+    prediction: float = 0.5,
+    jitter_radius: float = 0.05,
+    max_deviation_radius: float = 0.04,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def holt(
+    x: npt.ArrayLike,
+    *,
+    fs: float,
+    smoothing: float = 0.5,
+    correction: float = 0.5,
+    prediction: float = 0.5,
+    jitter_radius: float = 0.05,
+    max_deviation_radius: float = 0.04,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def holt(
     x: npt.ArrayLike,
     *,
@@ -332,19 +732,24 @@ def holt(
 def _windowed(
     x: npt.ArrayLike,
     method: str,
+    *,
     window: Optional[int],
     lag: int,
     hankel_depth: int,
+    units: str = "m",
     return_flags: bool,
     **params: Any,
-) -> Optional[Result]:
-    """The streaming windowed operator when ``window`` is given, else ``None`` (the whole-recording method)."""
+) -> Result:
+    """A low-rank method ``method`` with its parameters ``params`` (``None`` = default): over the whole
+    recording (the pipeline stage) when ``window`` is ``None``, else the causal streaming windowed operator."""
     if window is None:
         if lag != 0 or hankel_depth != 1:
             raise ValueError(f"{method}: lag and hankel_depth need window= (the streaming windowed operator)")
-        return None
+        # `lambda` is a Python keyword: the stage's `lambda` is `lambda_` here, as in the streaming function.
+        stage = {("lambda" if k == "lambda_" else k): v for k, v in params.items()}
+        return _run(x, method, stage, fs=None, units=units, return_flags=return_flags)
     values, flags, failed = _skelfilt._streaming_lowrank(
-        x, method=method, window=window, lag=lag, hankel_depth=hankel_depth, **params
+        x, method=method, window=window, lag=lag, hankel_depth=hankel_depth, units=units, **params
     )
     if failed:
         warnings.warn(
@@ -356,6 +761,54 @@ def _windowed(
     return (values, flags) if return_flags else values
 
 
+@overload
+def svt_complete(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    tau: Optional[float] = None,
+    tau_relative: Optional[float] = None,
+    step: Optional[float] = None,
+    max_iterations: int = 2000,
+    tolerance: float = 1e-4,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def svt_complete(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    tau: Optional[float] = None,
+    tau_relative: Optional[float] = None,
+    step: Optional[float] = None,
+    max_iterations: int = 2000,
+    tolerance: float = 1e-4,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def svt_complete(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    tau: Optional[float] = None,
+    tau_relative: Optional[float] = None,
+    step: Optional[float] = None,
+    max_iterations: int = 2000,
+    tolerance: float = 1e-4,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def svt_complete(
     x: npt.ArrayLike,
     *,
@@ -377,24 +830,68 @@ def svt_complete(
     With ``window=W`` it is the causal streaming operator instead: SVT over the last ``W`` frames (optionally
     delay-embedded ``hankel_depth`` deep), warm-started frame to frame, outputting the frame ``lag`` frames old;
     frames before the window fills pass the measurements through."""
-    streamed = _windowed(
-        x, "svt", window, lag, hankel_depth, return_flags,
-        tau=_opt_float(tau), tau_relative=_opt_float(tau_relative), step=_opt_float(step),
-        max_iterations=max_iterations, tolerance=float(tolerance), keep_observed=keep_observed, units=units,
+    return _windowed(
+        x,
+        "svt",
+        window=window,
+        lag=lag,
+        hankel_depth=hankel_depth,
+        units=units,
+        return_flags=return_flags,
+        tau=_opt_float(tau),
+        tau_relative=_opt_float(tau_relative),
+        step=_opt_float(step),
+        max_iterations=max_iterations,
+        tolerance=float(tolerance),
+        keep_observed=keep_observed,
     )
-    if streamed is not None:
-        return streamed
-    params = {
-        "tau": _opt_float(tau),
-        "tau_relative": _opt_float(tau_relative),
-        "step": _opt_float(step),
-        "max_iterations": max_iterations,
-        "tolerance": float(tolerance),
-        "keep_observed": keep_observed,
-    }
-    return _run(x, "svt", params, fs=None, units=units, return_flags=return_flags)
 
 
+@overload
+def soft_impute(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    lambda_relative: float = 0.01,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-9,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def soft_impute(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    lambda_relative: float = 0.01,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-9,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def soft_impute(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    lambda_relative: float = 0.01,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-9,
+    keep_observed: bool = False,
+    units: str = "m",
+    return_flags: bool,
+) -> Result: ...
 def soft_impute(
     x: npt.ArrayLike,
     *,
@@ -412,23 +909,61 @@ def soft_impute(
     """SoftImpute completion (Mazumder, Hastie & Tibshirani 2010) of the whole recording: shrinkage ``lambda_``
     in metres, or ``lambda_relative`` times the observed data's Frobenius norm. ``window=W``: the causal
     streaming operator over the last ``W`` frames (see :func:`svt_complete`)."""
-    streamed = _windowed(
-        x, "soft_impute", window, lag, hankel_depth, return_flags,
-        lambda_=_opt_float(lambda_), lambda_relative=float(lambda_relative),
-        max_iterations=max_iterations, tolerance=float(tolerance), keep_observed=keep_observed, units=units,
+    return _windowed(
+        x,
+        "soft_impute",
+        window=window,
+        lag=lag,
+        hankel_depth=hankel_depth,
+        units=units,
+        return_flags=return_flags,
+        lambda_=_opt_float(lambda_),
+        lambda_relative=float(lambda_relative),
+        max_iterations=max_iterations,
+        tolerance=float(tolerance),
+        keep_observed=keep_observed,
     )
-    if streamed is not None:
-        return streamed
-    params = {
-        "lambda": _opt_float(lambda_),
-        "lambda_relative": float(lambda_relative),
-        "max_iterations": max_iterations,
-        "tolerance": float(tolerance),
-        "keep_observed": keep_observed,
-    }
-    return _run(x, "soft_impute", params, fs=None, units=units, return_flags=return_flags)
 
 
+@overload
+def rpca(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    rho: float = 1.5,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-7,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def rpca(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    rho: float = 1.5,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-7,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def rpca(
+    x: npt.ArrayLike,
+    *,
+    window: Optional[int] = None,
+    lag: int = 0,
+    hankel_depth: int = 1,
+    lambda_: Optional[float] = None,
+    rho: float = 1.5,
+    max_iterations: int = 1000,
+    tolerance: float = 1e-7,
+    return_flags: bool,
+) -> Result: ...
 def rpca(
     x: npt.ArrayLike,
     *,
@@ -444,21 +979,53 @@ def rpca(
     """Robust PCA (Candes et al. 2011, inexact ALM): the low-rank part of the whole recording, outliers removed;
     ``lambda_`` defaults to ``1 / sqrt(observed fraction * max(T, D))``. ``window=W``: the causal streaming
     operator over the last ``W`` frames (see :func:`svt_complete`)."""
-    streamed = _windowed(
-        x, "rpca", window, lag, hankel_depth, return_flags,
-        lambda_=_opt_float(lambda_), rho=float(rho), max_iterations=max_iterations, tolerance=float(tolerance),
+    return _windowed(
+        x,
+        "rpca",
+        window=window,
+        lag=lag,
+        hankel_depth=hankel_depth,
+        return_flags=return_flags,
+        lambda_=_opt_float(lambda_),
+        rho=float(rho),
+        max_iterations=max_iterations,
+        tolerance=float(tolerance),
     )
-    if streamed is not None:
-        return streamed
-    params = {
-        "lambda": _opt_float(lambda_),
-        "rho": float(rho),
-        "max_iterations": max_iterations,
-        "tolerance": float(tolerance),
-    }
-    return _run(x, "rpca", params, fs=None, return_flags=return_flags)
 
 
+@overload
+def truncated_svd(
+    x: npt.ArrayLike,
+    *,
+    rank: Optional[int] = None,
+    energy: Optional[float] = None,
+    max_iterations: int = 500,
+    tolerance: float = 1e-10,
+    keep_observed: bool = False,
+    return_flags: Literal[False] = False,
+) -> Array: ...
+@overload
+def truncated_svd(
+    x: npt.ArrayLike,
+    *,
+    rank: Optional[int] = None,
+    energy: Optional[float] = None,
+    max_iterations: int = 500,
+    tolerance: float = 1e-10,
+    keep_observed: bool = False,
+    return_flags: Literal[True],
+) -> Tuple[Array, Flags]: ...
+@overload
+def truncated_svd(
+    x: npt.ArrayLike,
+    *,
+    rank: Optional[int] = None,
+    energy: Optional[float] = None,
+    max_iterations: int = 500,
+    tolerance: float = 1e-10,
+    keep_observed: bool = False,
+    return_flags: bool,
+) -> Result: ...
 def truncated_svd(
     x: npt.ArrayLike,
     *,

@@ -9,8 +9,9 @@
 //!   integer values are multiplied by the scale;
 //! - rate: `POINT:RATE` (header words 11-12); timestamps are `t / rate` seconds from 0;
 //! - units: `POINT:UNITS` (`mm`, `m`; `cm` is converted to millimetres; empty or absent means millimetres);
-//! - frames: header words 4-5 (`last - first + 1`), or `POINT:FRAMES` when the header cannot hold the count
-//!   (last frame 65535, or last before first);
+//! - frames: header words 4-5 (`last - first + 1`); when the header cannot hold the count (last frame 65535,
+//!   or last before first): `TRIAL:ACTUAL_END_FIELD - TRIAL:ACTUAL_START_FIELD + 1` (each two 16-bit words),
+//!   else `POINT:LONG_FRAMES`, else `POINT:FRAMES`;
 //! - data start: header word 9, or `POINT:DATA_START` when the header word is 0; analog samples interleaved
 //!   with the points: header word 3 (total analog samples per 3D frame).
 //!
@@ -252,6 +253,28 @@ impl Params<'_> {
         }
     }
 
+    /// Two 16-bit words, low first, as one count (`TRIAL:ACTUAL_START_FIELD`, `TRIAL:ACTUAL_END_FIELD`).
+    fn two_words(&self, group: &str, name: &str) -> Option<u32> {
+        let p = self.get(group, name)?;
+        if p.kind != 2 || p.len < 4 {
+            return None;
+        }
+        let r = self.reader;
+        let low = r.u16_at(p.offset, "").ok()?;
+        let high = r.u16_at(p.offset + 2, "").ok()?;
+        Some(u32::from(low) | (u32::from(high) << 16))
+    }
+
+    /// The frame count of a file with more than 65535 frames: `TRIAL:ACTUAL_END_FIELD - ACTUAL_START_FIELD + 1`
+    /// (ezc3d, Vicon), else `POINT:LONG_FRAMES`; `None` when neither is there.
+    fn long_frames(&self) -> Option<u32> {
+        let end = self.two_words("TRIAL", "ACTUAL_END_FIELD");
+        let start = self.two_words("TRIAL", "ACTUAL_START_FIELD").unwrap_or(1).max(1);
+        end.filter(|&e| e >= start)
+            .map(|e| e - start + 1)
+            .or_else(|| self.uint("POINT", "LONG_FRAMES"))
+    }
+
     /// The first value as a float, with where it lies.
     fn float(&self, group: &str, name: &str) -> Option<(f32, usize)> {
         let p = self.get(group, name)?;
@@ -374,7 +397,7 @@ pub fn read_c3d_bytes(bytes: &[u8], name: impl AsRef<Path>, options: &C3dOptions
     let frames = if h_last >= h_first && h_last != u16::MAX {
         usize::from(h_last - h_first) + 1
     } else {
-        match params.uint("POINT", "FRAMES") {
+        match params.long_frames().or_else(|| params.uint("POINT", "FRAMES")) {
             Some(f) => f as usize,
             None if h_last >= h_first => usize::from(h_last - h_first) + 1,
             None => 0,

@@ -64,6 +64,21 @@ pub enum IoError {
         /// What is inconsistent.
         source: MotionError,
     },
+    /// Malformed MCAP recording: the container, or one message (`message` its 0-based index in file order;
+    /// `location` names it with its channel and log time).
+    #[error("{}: {location}: expected {expected}, found {found}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Index of the offending message in file order, when the error is about one.
+        message: Option<usize>,
+        /// Where: `"MCAP container"`, `"message 12 (channel skelfilt/raw, log time 1000 ns)"`, ...
+        location: String,
+        /// What the reader expected there.
+        expected: String,
+        /// What it found.
+        found: String,
+    },
     /// The motion cannot be written in this format (for example a point name holding a tab in TRC).
     #[error("{}: cannot write: {reason}", path.display())]
     Unwritable {
@@ -83,6 +98,7 @@ impl IoError {
             | Self::Text { path, .. }
             | Self::Binary { path, .. }
             | Self::Motion { path, .. }
+            | Self::Mcap { path, .. }
             | Self::Unwritable { path, .. } => path,
         }
     }

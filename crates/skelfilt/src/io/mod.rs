@@ -1,4 +1,4 @@
-//! Motion file formats: TRC (read, write), C3D (read point data), CSV (read, write).
+//! Motion file formats: TRC (read, write), C3D (read, write point data), CSV (read, write).
 //!
 //! [`read()`] and [`write()`] pick the format from the file extension ([`Format::from_path`]); the `read_*_with`
 //! functions take format options; [`read_from`], [`read_trc_str`], [`read_c3d_bytes`] and [`read_csv_str`]
@@ -13,17 +13,28 @@
 //!   or `NaN`.
 //! - C3D: a negative residual word is missing (the C3D convention), and so, by default, is an exact `(0, 0, 0)`
 //!   point ([`C3dOptions::zero_is_missing`]), which many C3D writers use for "not seen".
+//! - MCAP (feature `mcap`, see [`read_mcap_bytes`]): a `NaN` coordinate is missing, as on the wire.
 
 mod c3d;
+mod c3d_write;
 mod csv;
 mod error;
+#[cfg(feature = "mcap")]
+mod mcap;
 mod trc;
+pub mod wire;
 
 use std::path::Path;
 
 pub use c3d::{C3dOptions, read_c3d_bytes};
+pub use c3d_write::write_c3d_bytes;
 pub use csv::{CsvOptions, read_csv_str, write_csv_string};
 pub use error::IoError;
+#[cfg(feature = "mcap")]
+pub use mcap::{
+    META_POINT_NAMES, META_RATE_HZ, META_UNITS, McapOptions, McapStream, RAW_TOPIC, read_mcap_bytes,
+    read_mcap_streams, read_mcap_with, write_mcap, write_mcap_bytes,
+};
 pub use trc::{read_trc_str, write_trc_string};
 
 use crate::Motion;
@@ -34,15 +45,17 @@ use crate::Motion;
 pub enum Format {
     /// `OpenSim` / Motion Analysis track row compressed text (`.trc`): read and write.
     Trc,
-    /// C3D binary motion capture (`.c3d`): read point data.
+    /// C3D binary motion capture (`.c3d`): read and write point data ([`write_c3d_bytes`]).
     C3d,
     /// Comma-separated `Name:X,Name:Y,Name:Z` columns (`.csv`): read and write.
     Csv,
+    /// MCAP recording of the daemon's frames (`.mcap`, feature `mcap`): read one stream, write raw frames.
+    Mcap,
 }
 
 impl Format {
     /// Every format, in declaration order.
-    pub const ALL: [Self; 3] = [Self::Trc, Self::C3d, Self::Csv];
+    pub const ALL: [Self; 4] = [Self::Trc, Self::C3d, Self::Csv, Self::Mcap];
 
     /// The format for a file extension (without the dot, case-insensitive).
     pub fn from_extension(extension: &str) -> Option<Self> {
@@ -50,6 +63,8 @@ impl Format {
             "trc" => Some(Self::Trc),
             "c3d" => Some(Self::C3d),
             "csv" => Some(Self::Csv),
+            #[cfg(feature = "mcap")]
+            "mcap" => Some(Self::Mcap),
             _ => None,
         }
     }
@@ -67,17 +82,25 @@ impl Format {
             Self::Trc => "trc",
             Self::C3d => "c3d",
             Self::Csv => "csv",
+            Self::Mcap => "mcap",
         }
     }
 
     /// `true` if [`write()`] supports the format.
     pub const fn can_write(self) -> bool {
-        matches!(self, Self::Trc | Self::Csv)
+        matches!(self, Self::Trc | Self::C3d | Self::Csv)
+            || (cfg!(feature = "mcap") && matches!(self, Self::Mcap))
     }
 }
 
+#[cfg(feature = "mcap")]
+const READABLE: &str = ".trc, .c3d, .csv or .mcap";
+#[cfg(not(feature = "mcap"))]
 const READABLE: &str = ".trc, .c3d or .csv";
-const WRITABLE: &str = ".trc or .csv";
+#[cfg(feature = "mcap")]
+const WRITABLE: &str = ".trc, .c3d, .csv or .mcap";
+#[cfg(not(feature = "mcap"))]
+const WRITABLE: &str = ".trc, .c3d or .csv";
 
 fn unknown_format(path: &Path, expected: &'static str) -> IoError {
     IoError::UnknownFormat {
@@ -141,10 +164,14 @@ pub fn read_from(bytes: &[u8], format: Format, name: impl AsRef<Path>) -> Result
         Format::Trc => read_trc_str(utf8(bytes, name)?, name),
         Format::C3d => read_c3d_bytes(bytes, name, &C3dOptions::default()),
         Format::Csv => read_csv_str(utf8(bytes, name)?, name, &CsvOptions::default()),
+        #[cfg(feature = "mcap")]
+        Format::Mcap => read_mcap_bytes(bytes, name, &McapOptions::default()),
+        #[cfg(not(feature = "mcap"))]
+        Format::Mcap => Err(unknown_format(name, READABLE)),
     }
 }
 
-/// Writes a motion, choosing the format from the extension (`.trc` or `.csv`).
+/// Writes a motion, choosing the format from the extension (`.trc`, `.c3d`, `.csv` or `.mcap`).
 ///
 /// # Errors
 /// [`IoError`] if the extension is not a writable format, the motion cannot be represented, or the file
@@ -152,13 +179,16 @@ pub fn read_from(bytes: &[u8], format: Format, name: impl AsRef<Path>) -> Result
 pub fn write(path: impl AsRef<Path>, motion: &Motion) -> Result<(), IoError> {
     let path = path.as_ref();
     let format = format_of(path, true)?;
-    let text = match format {
-        Format::Trc => write_trc_string(motion, path)?,
-        Format::Csv => write_csv_string(motion, path)?,
-        // `format_of` only returns writable formats; a read-only one still gets an error, not a panic.
-        Format::C3d => return Err(unknown_format(path, WRITABLE)),
+    let bytes = match format {
+        Format::Trc => write_trc_string(motion, path)?.into_bytes(),
+        Format::Csv => write_csv_string(motion, path)?.into_bytes(),
+        Format::C3d => write_c3d_bytes(motion, path)?,
+        #[cfg(feature = "mcap")]
+        Format::Mcap => write_mcap_bytes(motion, path)?,
+        #[cfg(not(feature = "mcap"))]
+        Format::Mcap => return Err(unknown_format(path, WRITABLE)),
     };
-    std::fs::write(path, text).map_err(|source| IoError::Os {
+    std::fs::write(path, bytes).map_err(|source| IoError::Os {
         path: path.to_path_buf(),
         source,
     })

@@ -148,6 +148,57 @@ impl SavgolFilter {
         Ok(())
     }
 
+    /// Filters `channels` finite signals stored frame-major (`x[t * channels + c]`, numpy's `(T, C)` C order)
+    /// into `out`: [`SavgolFilter::apply_into`] of every column, computed a frame of all columns at a time.
+    /// Each column's result is bit-identical to [`SavgolFilter::apply_into`] of that column (the same products
+    /// summed in the same order). Allocation-free.
+    ///
+    /// # Errors
+    /// [`SavgolError::WindowTooLong`] when the window exceeds the frames; [`SavgolError::NonFinite`] with the
+    /// index into `x` of the first `NaN` or infinite sample.
+    ///
+    /// # Panics
+    /// If `channels == 0`, `x.len()` is not a multiple of `channels`, or `out.len() != x.len()` (caller bugs).
+    #[track_caller]
+    pub fn apply_frames_into(&self, x: &[f64], channels: usize, out: &mut [f64]) -> Result<(), SavgolError> {
+        assert!(
+            channels > 0 && x.len().is_multiple_of(channels) && out.len() == x.len(),
+            "SavgolFilter::apply_frames_into: {} samples, {channels} channels, output of {}",
+            x.len(),
+            out.len()
+        );
+        let (c, n, w) = (channels, x.len() / channels, self.window);
+        if w > n {
+            return Err(SavgolError::WindowTooLong { window: w, len: n });
+        }
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(SavgolError::NonFinite { index });
+        }
+        // `f64`'s `Sum` folds from -0.0; starting there keeps the sum bit-identical to `apply_into`.
+        let dot = |weights: &[f64], first: usize, dst: &mut [f64]| {
+            dst.fill(-0.0);
+            for (k, &ck) in weights.iter().enumerate() {
+                let src = &x[(first + k) * c..(first + k + 1) * c];
+                for (o, &v) in dst.iter_mut().zip(src) {
+                    *o += ck * v;
+                }
+            }
+        };
+        let h = w / 2;
+        let back = (w - 1) / 2;
+        for i in h..n - h {
+            dot(&self.interior, i - back, &mut out[i * c..(i + 1) * c]);
+        }
+        for (i, weights) in self.left.iter().enumerate() {
+            dot(weights, 0, &mut out[i * c..(i + 1) * c]);
+        }
+        for (j, weights) in self.right.iter().enumerate() {
+            let i = n - h + j;
+            dot(weights, n - w, &mut out[i * c..(i + 1) * c]);
+        }
+        Ok(())
+    }
+
     /// Filters a finite signal.
     ///
     /// # Errors

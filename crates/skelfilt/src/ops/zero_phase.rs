@@ -123,6 +123,141 @@ pub fn filtfilt_sos_into(
     Ok(())
 }
 
+/// Reusable buffers of [`filtfilt_sos_frames_into`]: the padded signal of every channel and the section states.
+/// Allocation-free once sized for the largest call (`new(frames, channels, sos)` sizes it up front).
+#[derive(Debug, Clone, Default)]
+pub struct FiltfiltFramesWorkspace {
+    /// `(frames + 2 padlen) x channels`, frame-major.
+    ext: Vec<f64>,
+    /// `sections x channels` state values `z0` and `z1`.
+    z0: Vec<f64>,
+    z1: Vec<f64>,
+}
+
+impl FiltfiltFramesWorkspace {
+    /// A workspace with room for `frames x channels` samples filtered with `sos`.
+    pub fn new(frames: usize, channels: usize, sos: &SosCoefficients) -> Self {
+        let rows = frames + 2 * sosfiltfilt_padlen(sos);
+        Self {
+            ext: Vec::with_capacity(rows * channels),
+            z0: Vec::with_capacity(sos.len() * channels),
+            z1: Vec::with_capacity(sos.len() * channels),
+        }
+    }
+}
+
+/// Zero-phase filtering of `channels` finite signals stored frame-major (`x[t * channels + c]`, numpy's
+/// `(T, C)` C order): [`filtfilt_sos`] of every column, computed for all columns at once so that the
+/// recursions of different channels run side by side. Every column's result is bit-identical to
+/// [`filtfilt_sos`] of that column (the same operations in the same order).
+///
+/// # Errors
+/// [`ZeroPhaseError::TooShort`] when the frames do not exceed `padlen`; [`ZeroPhaseError::NonFinite`] with the
+/// index into `x` of the first `NaN` or infinite sample.
+///
+/// # Panics
+/// If `channels == 0`, `x.len()` is not a multiple of `channels`, or `out.len() != x.len()` (caller bugs).
+#[track_caller]
+pub fn filtfilt_sos_frames_into(
+    sos: &SosCoefficients,
+    x: &[f64],
+    channels: usize,
+    out: &mut [f64],
+    ws: &mut FiltfiltFramesWorkspace,
+) -> Result<(), ZeroPhaseError> {
+    assert!(
+        channels > 0 && x.len().is_multiple_of(channels) && out.len() == x.len(),
+        "filtfilt_sos_frames_into: {} samples, {channels} channels, output of {}",
+        x.len(),
+        out.len()
+    );
+    let (c, n) = (channels, x.len() / channels);
+    let padlen = sosfiltfilt_padlen(sos);
+    if n <= padlen {
+        return Err(ZeroPhaseError::TooShort { len: n, padlen });
+    }
+    if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+        return Err(ZeroPhaseError::NonFinite { index });
+    }
+    let row = |t: usize| &x[t * c..(t + 1) * c];
+    let ext = &mut ws.ext;
+    ext.clear();
+    for i in (1..=padlen).rev() {
+        ext.extend(row(0).iter().zip(row(i)).map(|(&first, &v)| 2.0 * first - v));
+    }
+    ext.extend_from_slice(x);
+    for i in 1..=padlen {
+        ext.extend(
+            row(n - 1)
+                .iter()
+                .zip(row(n - 1 - i))
+                .map(|(&last, &v)| 2.0 * last - v),
+        );
+    }
+    let m = n + 2 * padlen;
+    sos_pass_frames(sos, ext, c, 0..m, &mut ws.z0, &mut ws.z1);
+    sos_pass_frames(sos, ext, c, (0..m).rev(), &mut ws.z0, &mut ws.z1);
+    out.copy_from_slice(&ext[padlen * c..(padlen + n) * c]);
+    Ok(())
+}
+
+/// [`filtfilt_sos_frames_into`] into a new vector.
+///
+/// # Errors
+/// As [`filtfilt_sos_frames_into`].
+///
+/// # Panics
+/// As [`filtfilt_sos_frames_into`].
+#[track_caller]
+pub fn filtfilt_sos_frames(
+    sos: &SosCoefficients,
+    x: &[f64],
+    channels: usize,
+) -> Result<Vec<f64>, ZeroPhaseError> {
+    let mut out = vec![0.0; x.len()];
+    let mut ws = FiltfiltFramesWorkspace::new(x.len() / channels.max(1), channels, sos);
+    filtfilt_sos_frames_into(sos, x, channels, &mut out, &mut ws)?;
+    Ok(out)
+}
+
+/// One `sosfilt` pass over the frames `rows` of `ext` (`c` channels per frame) in place, each channel started
+/// in the steady state of its first sample: [`SosCoefficients::step`] written channel-parallel.
+fn sos_pass_frames(
+    sos: &SosCoefficients,
+    ext: &mut [f64],
+    c: usize,
+    mut rows: impl Iterator<Item = usize>,
+    z0: &mut Vec<f64>,
+    z1: &mut Vec<f64>,
+) {
+    let Some(first) = rows.next() else { return };
+    let unit = sos.steady_state_unit();
+    z0.clear();
+    z1.clear();
+    let x0 = &ext[first * c..(first + 1) * c];
+    for u in &unit[..sos.len()] {
+        z0.extend(x0.iter().map(|&v| u[0] * v));
+        z1.extend(x0.iter().map(|&v| u[1] * v));
+    }
+    for t in core::iter::once(first).chain(rows) {
+        let frame = &mut ext[t * c..(t + 1) * c];
+        for ((s, za), zb) in sos
+            .sections()
+            .iter()
+            .zip(z0.chunks_exact_mut(c))
+            .zip(z1.chunks_exact_mut(c))
+        {
+            for ((v, a), b) in frame.iter_mut().zip(za.iter_mut()).zip(zb.iter_mut()) {
+                let x = *v;
+                let y = s[0] * x + *a;
+                *a = s[1] * x - s[4] * y + *b;
+                *b = s[2] * x - s[5] * y;
+                *v = y;
+            }
+        }
+    }
+}
+
 const AXES: [char; 3] = ['x', 'y', 'z'];
 
 /// Zero-phase filters channel `channel` (`point * 3 + axis`) of `motion` in place. Measured coordinates become

@@ -329,7 +329,7 @@ fn deserialize_stage(
         let span = e.span();
         let message = e.message().to_owned();
         if message.starts_with("unknown variant") {
-            if StageConfig::LOWRANK_KINDS.contains(&kind) {
+            if StageConfig::LOWRANK_KINDS.contains(&kind) || StageConfig::LEARNED_KINDS.contains(&kind) {
                 return (
                     Some("kind".into()),
                     kind_span.start,

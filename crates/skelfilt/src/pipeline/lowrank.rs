@@ -14,7 +14,10 @@
 //! Without `window` a stage is offline: one matrix of the whole recording. With `window = W` it is causal:
 //! [`skelfilt_lowrank::Streaming`] solves over the last `W` frames (warm-started, no allocation per frame) and
 //! outputs the frame `lag` frames before the newest, so the stage has a look-ahead of `lag` frames and runs
-//! online; `hankel_depth = d` solves over a time-delay embedding of depth `d`. While the first `W` frames
+//! online; `hankel_depth = d` solves over a time-delay embedding of depth `d` (offline too: the whole
+//! recording's embedding); `centre = true` subtracts each column's observed mean first (per window, or over the
+//! recording offline) and adds it back after. The keys `window`, `lag`, `hankel_depth` and `centre` are one
+//! [`WindowOptions`] flattened into every low-rank stage's table. While the first `W` frames
 //! arrive, and for a frame whose window solve failed, measurements pass through and missing entries stay
 //! missing. A windowed stage couples all points, so it takes no per-point overrides.
 //!
@@ -26,16 +29,59 @@
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::{ParamError, Provenance};
 use skelfilt_lowrank::{
-    LowRankError, Mask, Mat, NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, RankRule,
+    Centred, LowRankError, Mask, Mat, NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, RankRule,
     RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams,
-    SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod, nnmf, pca_fill, rpca,
-    soft_impute, svt_complete, tsvd_denoise,
+    SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod, hankel::hankel_solve, nnmf,
+    pca_fill, rpca, soft_impute, svt_complete, tsvd_denoise,
 };
 
 use super::runtime::{Built, CausalStage, StageCounters};
 use super::stages::{OfflineOp, StageConfig, offline_per_point};
 use super::{BuildContext, PipelineError, StageSpec};
 use crate::Motion;
+
+/// The sliding-window keys every low-rank stage shares, flattened into its table (`window = 20`, `lag = 10`,
+/// `hankel_depth = 5` next to the method's own keys). The containing config rejects unknown keys by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct WindowOptions {
+    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
+    pub window: Option<usize>,
+    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
+    pub lag: usize,
+    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
+    pub hankel_depth: usize,
+    /// Subtract each column's mean (of its observed entries, per window) before the method and add it back
+    /// after ([`skelfilt_lowrank::Centred`]), so thresholds act on the motion and not on where the body stands
+    /// (default `false`: the method sees the raw coordinates).
+    pub centre: bool,
+}
+
+impl Default for WindowOptions {
+    fn default() -> Self {
+        Self {
+            window: None,
+            lag: 0,
+            hankel_depth: 1,
+            centre: false,
+        }
+    }
+}
+
+impl WindowOptions {
+    /// The options of a low-rank stage config, `None` for other stages.
+    pub(crate) const fn of(c: &StageConfig) -> Option<&Self> {
+        match c {
+            StageConfig::Svt(SvtConfig { sliding, .. })
+            | StageConfig::SoftImpute(SoftImputeConfig { sliding, .. })
+            | StageConfig::Rpca(RpcaConfig { sliding, .. })
+            | StageConfig::TruncatedSvd(TruncatedSvdConfig { sliding, .. })
+            | StageConfig::PcaFill(PcaFillConfig { sliding, .. })
+            | StageConfig::Nnmf(NnmfConfig { sliding, .. }) => Some(sliding),
+            _ => None,
+        }
+    }
+}
 
 /// Parameters of SVT matrix completion (`kind = "svt"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +91,9 @@ pub struct SvtConfig {
     pub tau: Option<f64>,
     /// Threshold as a fraction of the observed data's Frobenius norm (instead of `tau`).
     pub tau_relative: Option<f64>,
+    /// Threshold as a multiple of the window's Gavish-Donoho noise edge (instead of `tau`; see
+    /// `skelfilt_lowrank::gavish_donoho_soft_threshold`): adapts to the noise level of each window.
+    pub tau_gd: Option<f64>,
     /// Step size; default `1.2 / observed fraction`.
     pub step: Option<f64>,
     /// Iteration cap (2000).
@@ -53,23 +102,19 @@ pub struct SvtConfig {
     pub tolerance: f64,
     /// Keep observed entries unchanged (default `false`: they get their low-rank estimate).
     pub keep_observed: bool,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for SvtConfig {
     fn default() -> Self {
         let d = SvtParams::default();
         Self {
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
             tau: None,
             tau_relative: None,
+            tau_gd: None,
             step: None,
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
@@ -86,31 +131,31 @@ pub struct SoftImputeConfig {
     pub lambda: Option<f64>,
     /// Shrinkage as a fraction of the observed data's Frobenius norm (0.01).
     pub lambda_relative: f64,
+    /// Shrinkage as a multiple of the window's Gavish-Donoho noise edge (instead of `lambda_relative`; see
+    /// `skelfilt_lowrank::gavish_donoho_soft_threshold`): little shrinkage on clean data, the noise's scale on
+    /// noisy data.
+    pub lambda_gd: Option<f64>,
     /// Iteration cap (1000).
     pub max_iterations: usize,
     /// Relative change at which it stops (1e-9).
     pub tolerance: f64,
     /// Keep observed entries unchanged (default `false`).
     pub keep_observed: bool,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for SoftImputeConfig {
     fn default() -> Self {
         let d = SoftImputeParams::default();
         Self {
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
             lambda: None,
             lambda_relative: match d.lambda {
-                Threshold::Relative(f) | Threshold::Absolute(f) => f,
+                Threshold::Relative(f) | Threshold::Absolute(f) | Threshold::GavishDonoho(f) => f,
             },
+            lambda_gd: None,
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
             keep_observed: d.keep_observed,
@@ -130,21 +175,16 @@ pub struct RpcaConfig {
     pub max_iterations: usize,
     /// Relative residual at which it stops (1e-7).
     pub tolerance: f64,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for RpcaConfig {
     fn default() -> Self {
         let d = RpcaParams::default();
         Self {
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
             lambda: None,
             rho: d.rho,
             max_iterations: d.stopping.max_iterations,
@@ -168,21 +208,16 @@ pub struct TruncatedSvdConfig {
     pub tolerance: f64,
     /// Keep observed entries unchanged: fill gaps only (default `false`).
     pub keep_observed: bool,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for TruncatedSvdConfig {
     fn default() -> Self {
         let d = TsvdParams::default();
         Self {
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
             rank: None,
             energy: None,
             max_iterations: d.stopping.max_iterations,
@@ -208,12 +243,9 @@ pub struct PcaFillConfig {
     pub max_iterations: usize,
     /// Largest change of a filled entry, in column standard deviations, at which refinement stops (1e-6).
     pub tolerance: f64,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for PcaFillConfig {
@@ -224,9 +256,7 @@ impl Default for PcaFillConfig {
             refine: false,
             max_iterations: 100,
             tolerance: 1e-6,
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
         }
     }
 }
@@ -243,12 +273,9 @@ pub struct NnmfConfig {
     pub tolerance: f64,
     /// Keep observed entries unchanged (default `false`).
     pub keep_observed: bool,
-    /// Frames in the sliding window; absent: the stage is offline over the whole recording.
-    pub window: Option<usize>,
-    /// With `window`: output the frame this many frames before the newest (the stage's look-ahead), `< window`.
-    pub lag: usize,
-    /// With `window`: time-delay embedding depth, `1 <= hankel_depth < window` (1: the plain window).
-    pub hankel_depth: usize,
+    /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
+    #[serde(flatten)]
+    pub sliding: WindowOptions,
 }
 
 impl Default for NnmfConfig {
@@ -259,23 +286,16 @@ impl Default for NnmfConfig {
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
             keep_observed: d.keep_observed,
-            window: None,
-            lag: 0,
-            hankel_depth: 1,
+            sliding: WindowOptions::default(),
         }
     }
 }
 
 /// The streaming keys of a low-rank stage config: `(window, lag, hankel_depth)`.
 pub(crate) const fn window_keys(c: &StageConfig) -> Option<(Option<usize>, usize, usize)> {
-    match c {
-        StageConfig::Svt(c) => Some((c.window, c.lag, c.hankel_depth)),
-        StageConfig::SoftImpute(c) => Some((c.window, c.lag, c.hankel_depth)),
-        StageConfig::Rpca(c) => Some((c.window, c.lag, c.hankel_depth)),
-        StageConfig::TruncatedSvd(c) => Some((c.window, c.lag, c.hankel_depth)),
-        StageConfig::PcaFill(c) => Some((c.window, c.lag, c.hankel_depth)),
-        StageConfig::Nnmf(c) => Some((c.window, c.lag, c.hankel_depth)),
-        _ => None,
+    match WindowOptions::of(c) {
+        Some(o) => Some((o.window, o.lag, o.hankel_depth)),
+        None => None,
     }
 }
 
@@ -319,20 +339,40 @@ fn check_shape(shape: &StreamingParams) -> Result<(), ParamError> {
     }
 }
 
-/// The motion as a `frames x 3 points` matrix (missing entries 0, masked out) and its mask.
-fn matrix(m: &Motion) -> (Mat<f64>, Mask) {
+/// The motion as a `frames x 3 points` matrix (missing entries 0, masked out), its mask, and, with `centre`, the
+/// column means of the observed entries that were subtracted (zeros without).
+fn matrix(m: &Motion, centre: bool) -> (Mat<f64>, Mask, Vec<f64>) {
     let w = m.points() * 3;
     let p = m.positions();
     let data = Mat::from_fn(m.frames(), w, |t, c| p[t * w + c]);
     let mask = Mask::from_nan(data.as_ref());
+    let means: Vec<f64> = (0..w)
+        .map(|c| {
+            let (sum, n) = (0..m.frames())
+                .map(|t| p[t * w + c])
+                .filter(|v| v.is_finite())
+                .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+            if centre && n > 0 { sum / n as f64 } else { 0.0 }
+        })
+        .collect();
     let zeroed = Mat::from_fn(m.frames(), w, |t, c| {
         if p[t * w + c].is_finite() {
-            p[t * w + c]
+            p[t * w + c] - means[c]
         } else {
             0.0
         }
     });
-    (zeroed, mask)
+    (zeroed, mask, means)
+}
+
+/// Adds the column means taken off by [`matrix`] back to an estimate.
+fn uncentre(mut estimate: Mat<f64>, means: &[f64]) -> Mat<f64> {
+    for (c, &mean) in means.iter().enumerate() {
+        for t in 0..estimate.nrows() {
+            estimate[(t, c)] += mean;
+        }
+    }
+    estimate
 }
 
 /// Writes the estimate back: missing entries become `filled`, replaced observed entries `filtered` (or
@@ -381,13 +421,17 @@ fn rank_rule(rank: Option<usize>, energy: Option<f64>, default: RankRule) -> Res
 /// SVT parameters in the data's units.
 fn svt_params(c: &SvtConfig, ctx: &BuildContext<'_>) -> Result<SvtParams, ParamError> {
     let params = SvtParams {
-        tau: match (c.tau, c.tau_relative) {
-            (Some(_), Some(_)) => {
-                return Err(invalid("tau (give `tau` or `tau_relative`, not both)", f64::NAN));
+        tau: match (c.tau, c.tau_relative, c.tau_gd) {
+            (Some(t), None, None) => Some(Threshold::Absolute(ctx.length(t))),
+            (None, Some(f), None) => Some(Threshold::Relative(f)),
+            (None, None, Some(f)) => Some(Threshold::GavishDonoho(f)),
+            (None, None, None) => None,
+            _ => {
+                return Err(invalid(
+                    "tau (give one of `tau`, `tau_relative`, `tau_gd`)",
+                    f64::NAN,
+                ));
             }
-            (Some(t), None) => Some(Threshold::Absolute(ctx.length(t))),
-            (None, Some(f)) => Some(Threshold::Relative(f)),
-            (None, None) => None,
         },
         step: c.step,
         stopping: Stopping::new(c.max_iterations, c.tolerance),
@@ -401,9 +445,17 @@ fn svt_params(c: &SvtConfig, ctx: &BuildContext<'_>) -> Result<SvtParams, ParamE
 /// SoftImpute parameters in the data's units.
 fn soft_params(c: &SoftImputeConfig, ctx: &BuildContext<'_>) -> Result<SoftImputeParams, ParamError> {
     let params = SoftImputeParams {
-        lambda: c.lambda.map_or(Threshold::Relative(c.lambda_relative), |l| {
-            Threshold::Absolute(ctx.length(l))
-        }),
+        lambda: match (c.lambda, c.lambda_gd) {
+            (Some(l), None) => Threshold::Absolute(ctx.length(l)),
+            (None, Some(f)) => Threshold::GavishDonoho(f),
+            (None, None) => Threshold::Relative(c.lambda_relative),
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    "lambda (give `lambda` or `lambda_gd`, not both)",
+                    f64::NAN,
+                ));
+            }
+        },
         stopping: Stopping::new(c.max_iterations, c.tolerance),
         keep_observed: c.keep_observed,
         ..SoftImputeParams::default()
@@ -461,29 +513,48 @@ fn nnmf_params(c: &NnmfConfig) -> Result<NnmfParams, ParamError> {
 
 /// The offline operation of a low-rank config over the whole recording.
 fn offline_op(cfg: &StageConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, ParamError> {
+    let centre = WindowOptions::of(cfg).is_some_and(|o| o.centre);
+    let depth = WindowOptions::of(cfg).map_or(1, |o| o.hankel_depth);
+    if depth > 1 {
+        return Ok(match cfg {
+            StageConfig::Svt(c) => hankel_op::<SvtWorkspace>(svt_params(c, ctx)?, depth, centre),
+            StageConfig::SoftImpute(c) => {
+                hankel_op::<SoftImputeWorkspace>(soft_params(c, ctx)?, depth, centre)
+            }
+            StageConfig::Rpca(c) => hankel_op::<RpcaWorkspace>(rpca_params(c)?, depth, centre),
+            StageConfig::TruncatedSvd(c) => hankel_op::<TsvdWorkspace>(tsvd_params(c)?, depth, centre),
+            StageConfig::PcaFill(c) => hankel_op::<PcaFillWorkspace>(pca_params(c)?, depth, centre),
+            StageConfig::Nnmf(c) => hankel_op::<NnmfWorkspace>(nnmf_params(c)?, depth, centre),
+            other => unreachable!("`{}` is not a low-rank stage", other.kind()),
+        });
+    }
     Ok(match cfg {
         StageConfig::Svt(c) => {
             let params = svt_params(c, ctx)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let out = svt_complete(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
-                write_back(m, &out.matrix, params.keep_observed, |_, _| false);
+                write_back(m, &uncentre(out.matrix, &means), params.keep_observed, |_, _| {
+                    false
+                });
                 Ok(())
             })
         }
         StageConfig::SoftImpute(c) => {
             let params = soft_params(c, ctx)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let out = soft_impute(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
-                write_back(m, &out.matrix, params.keep_observed, |_, _| false);
+                write_back(m, &uncentre(out.matrix, &means), params.keep_observed, |_, _| {
+                    false
+                });
                 Ok(())
             })
         }
         StageConfig::Rpca(c) => {
             let params = rpca_params(c)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let out = rpca(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
                 // An entry is an outlier when its sparse part is more than 1e-9 of the data's largest magnitude.
                 let scale = m
@@ -492,7 +563,7 @@ fn offline_op(cfg: &StageConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, Pa
                     .filter(|v| v.is_finite())
                     .fold(0.0_f64, |a, v| a.max(v.abs()));
                 let sparse = &out.sparse;
-                write_back(m, &out.low_rank, false, |t, c| {
+                write_back(m, &uncentre(out.low_rank, &means), false, |t, c| {
                     sparse[(t, c)].abs() > 1e-9 * scale
                 });
                 Ok(())
@@ -501,31 +572,60 @@ fn offline_op(cfg: &StageConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, Pa
         StageConfig::TruncatedSvd(c) => {
             let params = tsvd_params(c)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let out = tsvd_denoise(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
-                write_back(m, &out.denoised, params.keep_observed, |_, _| false);
+                write_back(
+                    m,
+                    &uncentre(out.denoised, &means),
+                    params.keep_observed,
+                    |_, _| false,
+                );
                 Ok(())
             })
         }
         StageConfig::PcaFill(c) => {
             let params = pca_params(c)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let (out, _) = pca_fill(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
-                write_back(m, &out, true, |_, _| false);
+                write_back(m, &uncentre(out, &means), true, |_, _| false);
                 Ok(())
             })
         }
         StageConfig::Nnmf(c) => {
             let params = nnmf_params(c)?;
             Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                let (data, mask) = matrix(m);
+                let (data, mask, means) = matrix(m, centre);
                 let out = nnmf(data.as_ref(), &mask, &params).map_err(|e| e.to_string())?;
-                write_back(m, &out.matrix, params.keep_observed, |_, _| false);
+                write_back(m, &uncentre(out.matrix, &means), params.keep_observed, |_, _| {
+                    false
+                });
                 Ok(())
             })
         }
         other => unreachable!("`{}` is not a low-rank stage", other.kind()),
+    })
+}
+
+/// The offline operation of method `M` on the depth-`depth` time-delay embedding of the whole recording
+/// ([`hankel_solve`]): every observed entry the method does not keep becomes `filtered`, every gap it fills
+/// `filled`.
+fn hankel_op<M: WindowMethod + 'static>(params: M::Params, depth: usize, centre: bool) -> OfflineOp
+where
+    M::Params: Send + Sync + 'static,
+{
+    Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+        let (data, mask, means) = matrix(m, centre);
+        if depth > data.nrows() {
+            return Err(format!(
+                "hankel_depth {depth} exceeds the recording's {} frames",
+                data.nrows()
+            ));
+        }
+        let (out, _) = hankel_solve::<M>(data.as_ref(), &mask, depth, &params).map_err(|e| e.to_string())?;
+        let keep = M::with_shape(1, 1, &params).is_ok_and(|w| w.keeps_observed());
+        write_back(m, &uncentre(out, &means), keep, |_, _| false);
+        Ok(())
     })
 }
 
@@ -578,8 +678,22 @@ impl<M: WindowMethod + Send> CausalStage for StreamingStage<M> {
     }
 }
 
-/// A windowed stage running method `M` over frames of `cols` values.
+/// A windowed stage running method `M` over frames of `cols` values, on the centred window with `centre`.
 fn streaming<M: WindowMethod + Send + 'static>(
+    shape: StreamingParams,
+    cols: usize,
+    params: &M::Params,
+    centre: bool,
+) -> Result<Box<dyn CausalStage>, ParamError> {
+    if centre {
+        streaming_of::<Centred<M>>(shape, cols, params)
+    } else {
+        streaming_of::<M>(shape, cols, params)
+    }
+}
+
+/// A windowed stage running exactly `M`.
+fn streaming_of<M: WindowMethod + Send + 'static>(
     shape: StreamingParams,
     cols: usize,
     params: &M::Params,
@@ -605,13 +719,16 @@ fn windowed(
     ctx: &BuildContext<'_>,
 ) -> Result<Box<dyn CausalStage>, ParamError> {
     let cols = ctx.names.len() * 3;
+    let centre = WindowOptions::of(cfg).is_some_and(|o| o.centre);
     match cfg {
-        StageConfig::Svt(c) => streaming::<SvtWorkspace>(shape, cols, &svt_params(c, ctx)?),
-        StageConfig::SoftImpute(c) => streaming::<SoftImputeWorkspace>(shape, cols, &soft_params(c, ctx)?),
-        StageConfig::Rpca(c) => streaming::<RpcaWorkspace>(shape, cols, &rpca_params(c)?),
-        StageConfig::TruncatedSvd(c) => streaming::<TsvdWorkspace>(shape, cols, &tsvd_params(c)?),
-        StageConfig::PcaFill(c) => streaming::<PcaFillWorkspace>(shape, cols, &pca_params(c)?),
-        StageConfig::Nnmf(c) => streaming::<NnmfWorkspace>(shape, cols, &nnmf_params(c)?),
+        StageConfig::Svt(c) => streaming::<SvtWorkspace>(shape, cols, &svt_params(c, ctx)?, centre),
+        StageConfig::SoftImpute(c) => {
+            streaming::<SoftImputeWorkspace>(shape, cols, &soft_params(c, ctx)?, centre)
+        }
+        StageConfig::Rpca(c) => streaming::<RpcaWorkspace>(shape, cols, &rpca_params(c)?, centre),
+        StageConfig::TruncatedSvd(c) => streaming::<TsvdWorkspace>(shape, cols, &tsvd_params(c)?, centre),
+        StageConfig::PcaFill(c) => streaming::<PcaFillWorkspace>(shape, cols, &pca_params(c)?, centre),
+        StageConfig::Nnmf(c) => streaming::<NnmfWorkspace>(shape, cols, &nnmf_params(c)?, centre),
         other => unreachable!("`{}` is not a low-rank stage", other.kind()),
     }
 }
@@ -623,21 +740,22 @@ pub(crate) fn build(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, P
         unreachable!("`{kind}` is not a low-rank stage")
     };
     let Some(window) = window else {
-        let stray = if lag == 0 { None } else { Some(("lag", lag)) }.or(if hankel_depth == 1 {
+        let stray = if lag == 0 {
             None
         } else {
-            Some(("hankel_depth", hankel_depth))
+            Some((
+                "lag",
+                lag,
+                "needs `window`: without it the stage is offline over the whole recording",
+            ))
+        }
+        .or(if hankel_depth == 0 {
+            Some(("hankel_depth", hankel_depth, "must be at least 1"))
+        } else {
+            None
         });
-        if let Some((name, value)) = stray {
-            return Err(ctx.param_error(
-                kind,
-                None,
-                ParamError::BadInteger {
-                    name,
-                    value,
-                    rule: "needs `window`: without it the stage is offline over the whole recording",
-                },
-            ));
+        if let Some((name, value, rule)) = stray {
+            return Err(ctx.param_error(kind, None, ParamError::BadInteger { name, value, rule }));
         }
         return offline_per_point(spec, ctx, offline_op);
     };
@@ -660,4 +778,25 @@ pub(crate) fn build(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, P
     windowed(&spec.config, shape, ctx)
         .map(Built::Causal)
         .map_err(|e| ctx.param_error(kind, None, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::Pipeline;
+
+    #[test]
+    fn window_keys_are_flattened_and_unknown_keys_are_named() {
+        for kind in StageConfig::LOWRANK_KINDS {
+            let ok = format!("[[stage]]\nkind = \"{kind}\"\nwindow = 20\nlag = 5\nhankel_depth = 4\n");
+            let p = Pipeline::from_toml(&ok).unwrap_or_else(|e| panic!("{kind}: {e}"));
+            assert_eq!(p.lookahead_frames(), Some(5), "{kind}");
+            let typo = format!("[[stage]]\nkind = \"{kind}\"\nwindow = 20\nhankel_dept = 4\n");
+            let err = Pipeline::from_toml(&typo).expect_err(kind).to_string();
+            assert!(err.contains("hankel_dept"), "{kind}: {err}");
+            let stray = format!("[[stage]]\nkind = \"{kind}\"\nwindow_size = 20\n");
+            let err = Pipeline::from_toml(&stray).expect_err(kind).to_string();
+            assert!(err.contains("window_size"), "{kind}: {err}");
+        }
+    }
 }

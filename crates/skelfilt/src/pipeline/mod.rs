@@ -19,6 +19,8 @@
 
 mod config;
 #[cfg(feature = "lowrank")]
+mod learned;
+#[cfg(feature = "lowrank")]
 mod lowrank;
 mod presets;
 mod runtime;
@@ -32,7 +34,14 @@ use skelfilt_filters::{FrameClock, ParamError, Provenance, Tick};
 
 pub use config::{ConfigError, PipelineConfig, StageSpec};
 #[cfg(feature = "lowrank")]
-pub use lowrank::{NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig};
+pub use learned::{
+    Components, DictionaryConfig, DictionaryModel, DictionaryModelParams, KsvdParams, LowDimKalmanConfig,
+    LowDimModel, LowDimParams, TrainError, train_dictionary, train_lowdim_kalman,
+};
+#[cfg(feature = "lowrank")]
+pub use lowrank::{
+    NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig, WindowOptions,
+};
 pub use presets::{PRESETS, Preset};
 pub use runtime::combine;
 pub use span::FrameSpan;

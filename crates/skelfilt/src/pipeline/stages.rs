@@ -9,7 +9,9 @@
 //!   flagged `predicted`); longer runs output `NaN` flagged `missing`. Default 10 frames.
 
 use serde::{Deserialize, Serialize};
-use skelfilt_filters::kalman::{FixedLag, Kalman, KalmanParams, RobustParams, rts_smooth};
+use skelfilt_filters::kalman::{
+    DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, rts_smooth,
+};
 use skelfilt_filters::{
     ButterworthParams, ButterworthSos, DistanceMode, Ema, EmaParams, GapPolicy, Hampel, HampelParams, Holt,
     HoltParams, Likelihood, OneEuro, OneEuroParams, ParamError, ParticleCv, ParticleParams, Provenance,
@@ -18,10 +20,12 @@ use skelfilt_filters::{
 };
 
 #[cfg(feature = "lowrank")]
+use super::learned::{self, DictionaryConfig, LowDimKalmanConfig};
+#[cfg(feature = "lowrank")]
 use super::lowrank::{
     self, NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig,
 };
-use super::runtime::{Built, OfflineStage, PointStage, ScalarStage, StageCounters, combine};
+use super::runtime::{Built, CausalStage, OfflineStage, PointStage, ScalarStage, StageCounters, combine};
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 use crate::Motion;
 use crate::ops::bones::{BoneError, LengthSource, Projection, constrain_motion};
@@ -68,6 +72,9 @@ pub enum StageConfig {
     Bones(BonesConfig),
     /// Bootstrap particle filter per point, constant-velocity model, heavy-tailed likelihood (causal).
     Particle(ParticleConfig),
+    /// Kalman filter per point with bone-length correction by differential evolution, Das et al. (offline:
+    /// needs the motion's bones).
+    KalmanDe(KalmanDeConfig),
     /// Singular value thresholding matrix completion (offline; causal with `window`).
     #[cfg(feature = "lowrank")]
     Svt(SvtConfig),
@@ -86,12 +93,21 @@ pub enum StageConfig {
     /// Non-negative matrix factorisation completion (offline; causal with `window`).
     #[cfg(feature = "lowrank")]
     Nnmf(NnmfConfig),
+    /// Low-dimensional Kalman filter (causal) or RTS smoother (offline) with a learned model.
+    #[cfg(feature = "lowrank")]
+    LowdimKalman(LowDimKalmanConfig),
+    /// Per-frame sparse coding over a learned K-SVD dictionary (causal).
+    #[cfg(feature = "lowrank")]
+    Dictionary(DictionaryConfig),
 }
 
 impl StageConfig {
     /// The `kind` names of the low-rank stages: they need the `lowrank` feature (on by default).
     pub const LOWRANK_KINDS: &'static [&'static str] =
         &["svt", "soft_impute", "rpca", "truncated_svd", "pca_fill", "nnmf"];
+
+    /// The `kind` names of the stages with a learned model: they need the `lowrank` feature too.
+    pub const LEARNED_KINDS: &'static [&'static str] = &["lowdim_kalman", "dictionary"];
 
     /// The `kind` names a config may use, in the order of the enum.
     #[cfg(feature = "lowrank")]
@@ -112,12 +128,15 @@ impl StageConfig {
         "fixed_lag",
         "bones",
         "particle",
+        "kalman_de",
         "svt",
         "soft_impute",
         "rpca",
         "truncated_svd",
         "pca_fill",
         "nnmf",
+        "lowdim_kalman",
+        "dictionary",
     ];
 
     /// The `kind` names a config may use, in the order of the enum.
@@ -139,6 +158,7 @@ impl StageConfig {
         "fixed_lag",
         "bones",
         "particle",
+        "kalman_de",
     ];
 
     /// The stage's `kind` name.
@@ -160,6 +180,7 @@ impl StageConfig {
             Self::FixedLag(_) => "fixed_lag",
             Self::Bones(_) => "bones",
             Self::Particle(_) => "particle",
+            Self::KalmanDe(_) => "kalman_de",
             #[cfg(feature = "lowrank")]
             Self::Svt(_) => "svt",
             #[cfg(feature = "lowrank")]
@@ -172,6 +193,10 @@ impl StageConfig {
             Self::PcaFill(_) => "pca_fill",
             #[cfg(feature = "lowrank")]
             Self::Nnmf(_) => "nnmf",
+            #[cfg(feature = "lowrank")]
+            Self::LowdimKalman(_) => "lowdim_kalman",
+            #[cfg(feature = "lowrank")]
+            Self::Dictionary(_) => "dictionary",
         }
     }
 
@@ -185,7 +210,7 @@ impl StageConfig {
             Self::Savgol(SavgolConfig { centred: true, .. }) => Some(
                 "the centred window needs samples after each output; set `centred = false` for the causal smoother",
             ),
-            Self::Bones(_) => Some(
+            Self::Bones(_) | Self::KalmanDe(_) => Some(
                 "bone-length constraints need the recording's bones, which a stream layout does not carry",
             ),
             Self::Gaussian(_) => Some("the Gaussian window is centred: it needs samples after each output"),
@@ -203,6 +228,8 @@ impl StageConfig {
                 Some((None, _, _)) => Some(lowrank::OFFLINE_REASON),
                 _ => None,
             },
+            #[cfg(feature = "lowrank")]
+            Self::LowdimKalman(LowDimKalmanConfig { smooth: true, .. }) => Some(learned::SMOOTH_REASON),
             _ => None,
         }
     }
@@ -556,6 +583,10 @@ pub struct FillConfig {
 /// innovation gate (outliers flagged `rejected`) and a Huber update.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
+#[expect(
+    clippy::struct_excessive_bools,
+    reason = "independent on/off keys of a TOML config, not states"
+)]
 pub struct KalmanConfig {
     /// 0 (position random walk), 1 (constant velocity, default) or 2 (constant acceleration).
     pub order: usize,
@@ -573,6 +604,15 @@ pub struct KalmanConfig {
     pub max_rejections: u32,
     /// Longest bridged gap (default 10 frames).
     pub max_gap: Option<FrameSpan>,
+    /// Gate and down-weight each coordinate on its own (1 degree of freedom) instead of the whole point
+    /// (default `false`; needs `gate_probability`).
+    pub per_coordinate: bool,
+    /// Update with the measured coordinates of a partly missing point (default `true`); `false` treats the
+    /// point as missing.
+    pub partial: bool,
+    /// Output measured, accepted coordinates as they are (flagged `measured`) and the filter only where a
+    /// coordinate is missing or rejected: gap filling without smoothing (default `false`; `kalman` only).
+    pub pass_through: bool,
 }
 
 impl Default for KalmanConfig {
@@ -586,6 +626,9 @@ impl Default for KalmanConfig {
             huber: true,
             max_rejections: RobustParams::DEFAULT_MAX_REJECTIONS,
             max_gap: None,
+            per_coordinate: false,
+            partial: true,
+            pass_through: false,
         }
     }
 }
@@ -616,6 +659,10 @@ pub struct FixedLagConfig {
     pub max_rejections: u32,
     /// As [`KalmanConfig::max_gap`].
     pub max_gap: Option<FrameSpan>,
+    /// As [`KalmanConfig::per_coordinate`].
+    pub per_coordinate: bool,
+    /// As [`KalmanConfig::partial`].
+    pub partial: bool,
 }
 
 impl Default for FixedLagConfig {
@@ -631,6 +678,8 @@ impl Default for FixedLagConfig {
             huber: k.huber,
             max_rejections: k.max_rejections,
             max_gap: k.max_gap,
+            per_coordinate: k.per_coordinate,
+            partial: k.partial,
         }
     }
 }
@@ -647,8 +696,147 @@ impl FixedLagConfig {
             huber: self.huber,
             max_rejections: self.max_rejections,
             max_gap: self.max_gap,
+            per_coordinate: self.per_coordinate,
+            partial: self.partial,
+            pass_through: false,
         }
     }
+}
+
+/// Parameters of the Kalman + differential evolution stage (`kind = "kalman_de"`, Das et al.; see
+/// [`skelfilt_filters::kalman::KalmanDe`]): the Kalman filter's keys, then the DE's. Bone lengths are the
+/// medians over the recording.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KalmanDeConfig {
+    /// As [`KalmanConfig::order`].
+    pub order: usize,
+    /// As [`KalmanConfig::measurement_std`], metres.
+    pub measurement_std: f64,
+    /// As [`KalmanConfig::bandwidth_hz`].
+    pub bandwidth_hz: f64,
+    /// As [`KalmanConfig::process_noise`].
+    pub process_noise: Option<f64>,
+    /// As [`KalmanConfig::gate_probability`].
+    pub gate_probability: Option<f64>,
+    /// As [`KalmanConfig::per_coordinate`].
+    pub per_coordinate: bool,
+    /// As [`KalmanConfig::max_gap`].
+    pub max_gap: Option<FrameSpan>,
+    /// DE population (20).
+    pub population: usize,
+    /// DE generations per joint and frame (30).
+    pub generations: usize,
+    /// DE mutation factor `F` (0.5).
+    pub mutation: f64,
+    /// DE crossover rate `CR` (0.9).
+    pub crossover: f64,
+    /// Weight of the distance to the filtered position against the squared bone-length errors (0.1).
+    pub weight: f64,
+    /// Half-width of the initial population around the filtered position, metres (0.05).
+    pub radius: f64,
+    /// Sweeps over the joints per frame (1).
+    pub sweeps: usize,
+    /// Seed of the DE's random stream (0).
+    pub seed: u64,
+}
+
+impl Default for KalmanDeConfig {
+    fn default() -> Self {
+        let k = KalmanConfig::default();
+        Self {
+            order: k.order,
+            measurement_std: k.measurement_std,
+            bandwidth_hz: k.bandwidth_hz,
+            process_noise: k.process_noise,
+            gate_probability: k.gate_probability,
+            per_coordinate: k.per_coordinate,
+            max_gap: k.max_gap,
+            population: 20,
+            generations: 30,
+            mutation: 0.5,
+            crossover: 0.9,
+            weight: 0.1,
+            radius: 0.05,
+            sweeps: 1,
+            seed: 0,
+        }
+    }
+}
+
+impl KalmanDeConfig {
+    /// The Kalman filter of each joint.
+    fn kalman(&self) -> KalmanConfig {
+        KalmanConfig {
+            order: self.order,
+            measurement_std: self.measurement_std,
+            bandwidth_hz: self.bandwidth_hz,
+            process_noise: self.process_noise,
+            gate_probability: self.gate_probability,
+            per_coordinate: self.per_coordinate,
+            max_gap: self.max_gap,
+            ..KalmanConfig::default()
+        }
+    }
+}
+
+/// The offline operation of a `kalman_de` stage of state size `N`.
+fn kalman_de_op<const N: usize>(c: &KalmanDeConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, ParamError> {
+    let kalman = kalman_params::<N>(&c.kalman(), ctx)?;
+    let de = DeParams::new(
+        c.population,
+        c.generations,
+        c.mutation,
+        c.crossover,
+        c.weight,
+        ctx.length(c.radius),
+    )?
+    .with_sweeps(c.sweeps)?
+    .with_seed(c.seed);
+    Ok(Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+        let bones = m.bones().to_vec();
+        if bones.is_empty() {
+            return Err(
+                "the motion has no bones: give them (`Motion::set_bones`, a bone list) or drop the stage"
+                    .to_owned(),
+            );
+        }
+        let width = 3 * m.points();
+        let input = m.positions().to_vec();
+        let confidence = m.confidence().map(<[f64]>::to_vec);
+        let times = m.timestamps_ns().to_vec();
+        // Bone lengths: medians over the Kalman-filtered recording (the raw lengths of jittery data are biased
+        // long by the noise).
+        let mut filtered = m.clone();
+        {
+            let mut filters = vec![Kalman::new(kalman); m.points()];
+            let pos = filtered.positions_mut();
+            for (t, &t_ns) in times.iter().enumerate() {
+                for (j, f) in filters.iter_mut().enumerate() {
+                    let i = t * width + j * 3;
+                    let c = confidence.as_deref().map_or(1.0, |c| c[t * width / 3 + j]);
+                    let s = skelfilt_filters::PointFilter::step(
+                        f,
+                        t_ns,
+                        [input[i], input[i + 1], input[i + 2]],
+                        c,
+                    );
+                    pos[i..i + 3].copy_from_slice(&s.xyz);
+                }
+            }
+        }
+        let lengths = crate::ops::bones::median_bone_lengths(&filtered, &bones);
+        let mut bank = KalmanDe::<N>::new(kalman, m.points(), &bones, &lengths, de);
+        let (pos, prov) = m.positions_and_provenance_mut();
+        for (t, &t_ns) in times.iter().enumerate() {
+            let r = t * width..(t + 1) * width;
+            let conf = confidence
+                .as_deref()
+                .map(|c| &c[t * width / 3..(t + 1) * width / 3]);
+            bank.step(t_ns, &input[r.clone()], conf, &mut pos[r.clone()], &mut prov[r]);
+        }
+        Ok(())
+    }))
 }
 
 /// The fixed-lag parameters of a `fixed_lag` stage config.
@@ -896,14 +1084,74 @@ fn kalman_params<const N: usize>(
         Some(q) => KalmanParams::<N>::new(ctx.length(ctx.length(q)), std * std)?,
         None => KalmanParams::<N>::from_noise(std, c.bandwidth_hz, ctx.rate_hz)?,
     }
-    .with_gap(gap_policy(c.max_gap, ctx));
+    .with_gap(gap_policy(c.max_gap, ctx))
+    .with_partial_measurements(c.partial)
+    .with_pass_through(c.pass_through);
     Ok(match c.gate_probability {
         Some(p) => {
-            let robust = RobustParams::new(p)?.with_max_rejections(c.max_rejections);
+            let robust = if c.per_coordinate {
+                RobustParams::per_coordinate(p)?
+            } else {
+                RobustParams::new(p)?
+            }
+            .with_max_rejections(c.max_rejections);
             params.with_robust(if c.huber { robust } else { robust.without_huber() })
         }
         None => params,
     })
+}
+
+/// The `kalman` stage: one [`Kalman`] filter per point, writing one flag per coordinate (a coordinate can be
+/// measured while another of the same point is predicted).
+struct KalmanStage<const N: usize> {
+    filters: Vec<Kalman<N>>,
+}
+
+impl<const N: usize> CausalStage for KalmanStage<N> {
+    #[inline]
+    fn step(
+        &mut self,
+        t_ns: i64,
+        input: &[f64],
+        confidence: Option<&[f64]>,
+        output: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        for (j, f) in self.filters.iter_mut().enumerate() {
+            let i = j * 3;
+            let c = confidence.map_or(1.0, |c| c[j]);
+            let s = skelfilt_filters::PointFilter::step(f, t_ns, [input[i], input[i + 1], input[i + 2]], c);
+            output[i..i + 3].copy_from_slice(&s.xyz);
+            flags[i..i + 3].copy_from_slice(&f.axis_flags());
+        }
+    }
+
+    fn reset(&mut self) {
+        self.filters
+            .iter_mut()
+            .for_each(skelfilt_filters::PointFilter::reset);
+    }
+
+    fn stale_timestamps(&self) -> u64 {
+        self.filters
+            .iter()
+            .map(skelfilt_filters::PointFilter::stale_timestamps)
+            .sum()
+    }
+}
+
+/// A `kalman` stage of state size `N`, per-point parameters from the stage's config.
+fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
+    let kind = spec.config.kind();
+    let filters = (0..ctx.names.len())
+        .map(|j| {
+            let (cfg, point) = ctx.point_config(spec, j);
+            kalman_params::<N>(kalman_cfg(cfg), ctx)
+                .map(Kalman::new)
+                .map_err(|e| ctx.param_error(kind, point, e))
+        })
+        .collect::<Result<_, _>>()?;
+    Ok(Built::Causal(Box::new(KalmanStage { filters })))
 }
 
 /// The Kalman parameters of a `kalman` or `rts` stage config.
@@ -1082,15 +1330,9 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                 });
             }
             match k.order {
-                0 => point_stage(spec, ctx, |cfg, ctx| {
-                    kalman_params::<1>(kalman_cfg(cfg), ctx).map(Kalman::new)
-                }),
-                1 => point_stage(spec, ctx, |cfg, ctx| {
-                    kalman_params::<2>(kalman_cfg(cfg), ctx).map(Kalman::new)
-                }),
-                2 => point_stage(spec, ctx, |cfg, ctx| {
-                    kalman_params::<3>(kalman_cfg(cfg), ctx).map(Kalman::new)
-                }),
+                0 => kalman_stage::<1>(spec, ctx),
+                1 => kalman_stage::<2>(spec, ctx),
+                2 => kalman_stage::<3>(spec, ctx),
                 other => Err(ctx.param_error(kind, None, kalman_order_error(other))),
             }
         }
@@ -1116,6 +1358,23 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                 other => Err(ctx.param_error(kind, None, kalman_order_error(other))),
             }
         }
+        StageConfig::KalmanDe(_) => offline_per_point(spec, ctx, |cfg, ctx| {
+            let StageConfig::KalmanDe(c) = cfg else {
+                unreachable!()
+            };
+            match c.order {
+                0 => kalman_de_op::<1>(c, ctx),
+                1 => kalman_de_op::<2>(c, ctx),
+                2 => kalman_de_op::<3>(c, ctx),
+                other => Err(kalman_order_error(other)),
+            }
+        }),
+        StageConfig::Rts(c) if c.pass_through => Err(PipelineError::Stage {
+            stage: ctx.stage,
+            kind,
+            message: "`pass_through` is a `kalman` option; the RTS smoother outputs smoothed states"
+                .to_owned(),
+        }),
         StageConfig::Rts(_) => offline_per_point(spec, ctx, |cfg, ctx| {
             let StageConfig::Rts(c) = cfg else { unreachable!() };
             let c = c.clone();
@@ -1140,6 +1399,10 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         | StageConfig::TruncatedSvd(_)
         | StageConfig::PcaFill(_)
         | StageConfig::Nnmf(_) => lowrank::build(spec, ctx),
+        #[cfg(feature = "lowrank")]
+        StageConfig::LowdimKalman(c) => learned::build_lowdim(c, spec, ctx),
+        #[cfg(feature = "lowrank")]
+        StageConfig::Dictionary(c) => learned::build_dictionary(c, spec, ctx),
         StageConfig::Bones(c) => {
             if let Some(point) = spec.points.keys().next() {
                 return Err(ctx.param_error(

@@ -1,0 +1,3 @@
+//! Helpers shared by the test binaries of this crate (each includes them with `mod common;`).
+
+pub mod alloc;
