@@ -7,8 +7,7 @@
 //! sent. The test pins that down: allocations during the daemon's turns equal the refined frames it
 //! published, and the bytes live afterwards equal the bytes live before (no growth).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use skelfilt_testkit::{allocations, live_bytes};
 use std::time::Instant;
 
 use skelfilt_daemon::serve::{
@@ -18,59 +17,8 @@ use skelfilt_daemon::serve::{
 use skelfilt_daemon::streams::StreamTable;
 use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
 
-struct Counting;
-
-// Per thread: the test harness's own threads (result printing, other tests) allocate concurrently.
-thread_local! {
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-    static LIVE_BYTES: Cell<i64> = const { Cell::new(0) };
-}
-
-/// Allocations (and reallocations) made so far by this thread.
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
-
-/// Bytes allocated minus bytes freed so far by this thread.
-fn live_bytes() -> i64 {
-    LIVE_BYTES.with(Cell::get)
-}
-
-fn count(bytes: i64, allocations: u64) {
-    // `try_with`: never fails for these const, destructor-free thread locals, but must not panic here.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + allocations));
-    let _ = LIVE_BYTES.try_with(|c| c.set(c.get() + bytes));
-}
-
-fn signed(n: usize) -> i64 {
-    i64::try_from(n).unwrap_or(i64::MAX)
-}
-
-#[expect(
-    unsafe_code,
-    reason = "a GlobalAlloc impl is unsafe by definition; it only forwards to System"
-)]
-// SAFETY: every call forwards to `System` with the caller's arguments unchanged.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count(signed(layout.size()), 1);
-        // SAFETY: forwarded contract.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        count(-signed(layout.size()), 0);
-        // SAFETY: forwarded contract.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count(signed(new_size) - signed(layout.size()), 1);
-        // SAFETY: forwarded contract.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: skelfilt_testkit::CountingAllocator = skelfilt_testkit::CountingAllocator;
 
 fn frame(stream: u32, k: u64) -> RawFrame {
     let mut f = RawFrame {

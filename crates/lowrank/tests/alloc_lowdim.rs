@@ -1,62 +1,14 @@
 //! Proves that a step of the low-dimensional Kalman filter and of the dictionary coder does not allocate once
 //! they are built (full frames, frames with missing coordinates, fully missing frames, stale timestamps).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use skelfilt_lowrank::{
     Components, DictionaryFilter, DictionaryModel, DictionaryModelParams, KsvdParams, LowDimFilterParams,
     LowDimKalman, LowDimModel, LowDimParams, Mat, Provenance,
 };
-
-/// Counts every allocation and reallocation, per thread (tests run on parallel threads).
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn bump() {
-    // `try_with` fails only while the thread is being torn down; such allocations are not ours to count.
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-#[expect(
-    unsafe_code,
-    reason = "a global allocator must implement the unsafe GlobalAlloc trait"
-)]
-// SAFETY: every call forwards to the system allocator with the caller's arguments unchanged.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded from the caller, who upholds `alloc`'s contract.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded from the caller.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded from the caller.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        bump();
-        // SAFETY: forwarded from the caller.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use skelfilt_testkit::allocations;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: skelfilt_testkit::CountingAllocator = skelfilt_testkit::CountingAllocator;
 
 const POINTS: usize = 6;
 const COLS: usize = 3 * POINTS;

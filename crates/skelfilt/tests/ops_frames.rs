@@ -2,9 +2,6 @@
 //! bit for bit on random data, report bad input like them, and do not allocate once their workspace is sized
 //! (checked under a global allocator counting this thread's allocations).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use skelfilt::ops::savgol::{SavgolError, SavgolFilter};
 use skelfilt::ops::zero_phase::{
     FiltfiltFramesWorkspace, ZeroPhaseError, filtfilt_sos, filtfilt_sos_frames, filtfilt_sos_frames_into,
@@ -12,48 +9,10 @@ use skelfilt::ops::zero_phase::{
 };
 use skelfilt::rng::Rng;
 use skelfilt_filters::SosCoefficients;
-
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (the harness's own threads allocate too, and are not counted).
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-fn count() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> u64 {
-    ALLOCATIONS.with(Cell::get)
-}
-
-#[expect(
-    unsafe_code,
-    reason = "a global allocator must implement the unsafe GlobalAlloc trait"
-)]
-// SAFETY: forwards every call unchanged to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
+use skelfilt_testkit::allocations;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: skelfilt_testkit::CountingAllocator = skelfilt_testkit::CountingAllocator;
 
 /// `frames x channels` frame-major: a random walk per channel plus white noise, different scales per channel.
 fn random_frames(frames: usize, channels: usize, seed: u64) -> Vec<f64> {
