@@ -1,7 +1,8 @@
 //! Per-frame cost of the linear Kalman family as point banks for 17, 31 and 64 points: order 0, 1 (constant
-//! velocity), 2 (constant acceleration), robust order 1 (gate + Huber), fixed-lag order 1 (lag 10); plus the
-//! offline RTS smoother and `tune` over a 1000-frame point. Goal: order-1 bank under 2 microseconds per
-//! 17-point frame.
+//! velocity), 2 (constant acceleration), robust order 1 (gate + Huber), order 1 with adaptive measurement
+//! noise, fixed-lag order 1 (lag 10); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
+//! 17-joint frame; plus the offline RTS smoother and `tune` over a 1000-frame point. Goal: order-1 bank under
+//! 2 microseconds per 17-point frame.
 //!
 //! Run: `cargo bench -p skelfilt-benches --bench kalman -- --quick`
 
@@ -9,7 +10,10 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
-use skelfilt_filters::kalman::{FixedLag, Kalman, KalmanParams, RobustParams, TuneOptions, rts_smooth, tune};
+use skelfilt_filters::kalman::{
+    AdaptiveNoise, DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, TuneOptions, rts_smooth,
+    tune,
+};
 use skelfilt_filters::{PointBank, PointFilter, Provenance, VecPointBank};
 
 const FRAMES: usize = 256;
@@ -50,6 +54,11 @@ fn banks(c: &mut Criterion) {
     bench_bank(c, "order1", &Kalman::new(p1));
     bench_bank(c, "order2", &Kalman::new(p2));
     bench_bank(c, "order1_robust", &Kalman::new(p1.with_robust(robust)));
+    bench_bank(
+        c,
+        "order1_adaptive",
+        &Kalman::new(p1.with_adaptive_noise(AdaptiveNoise::default())),
+    );
     bench_bank(c, "order1_fixed_lag10", &FixedLag::<2, 10>::new(p1));
 }
 
@@ -70,5 +79,40 @@ fn offline(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, banks, offline);
+/// `KalmanDe` over 17 joints in a chain (16 bones, lengths from the first frame), default DE parameters
+/// (population 20, 30 generations, one sweep): the cost of one frame.
+fn kalman_de(c: &mut Criterion) {
+    let points = 17;
+    let channels = 3 * points;
+    let signal = test_signal(FRAMES, channels);
+    let bones: Vec<(usize, usize)> = (1..points).map(|j| (j - 1, j)).collect();
+    let lengths: Vec<f64> = bones
+        .iter()
+        .map(|&(a, b)| {
+            let d = |k: usize| signal[3 * b + k] - signal[3 * a + k];
+            (d(0) * d(0) + d(1) * d(1) + d(2) * d(2)).sqrt()
+        })
+        .collect();
+    let p1 = KalmanParams::<2>::from_noise(0.005, 4.0, 100.0).expect("valid");
+    let de = DeParams::new(20, 30, 0.5, 0.9, 0.1, 0.05).expect("valid");
+    let mut bank = KalmanDe::<2>::new(p1, points, &bones, &lengths, de);
+    let mut out = vec![0.0; channels];
+    let mut flags = vec![Provenance::Missing; channels];
+    let mut frame = 0_usize;
+    let mut t_ns = 0_i64;
+    let mut group = c.benchmark_group("kalman/de");
+    group.throughput(Throughput::Elements(1));
+    group.bench_function(BenchmarkId::new("points", points), |b| {
+        b.iter(|| {
+            let x = &signal[frame * channels..(frame + 1) * channels];
+            bank.step(t_ns, black_box(x), None, &mut out, &mut flags);
+            frame = (frame + 1) % FRAMES;
+            t_ns += DT_NS;
+            black_box(&out);
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, banks, kalman_de, offline);
 criterion_main!(benches);

@@ -5,10 +5,16 @@ Each structure has the same `#[repr(C)]` layout and iceoryx2 type name as its Ru
 
     import iceoryx2 as iox2, skelfilt_wire as w
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
-    raw = w.open_raw_service(node)             # same limits as the daemon
-    pub = raw.publisher_builder().create()
-    f = w.RawFrame.from_points(stream_id=0, seq=0, t_ns=0, xyz=[[0.0, 0.0, 1.0]] * 17)
-    pub.loan_uninit().write_payload(f).send()
+    pub = w.RawPublisher(node)                 # raw service + notifier, the daemon's default limits
+    sub = w.RefinedSubscriber(node)            # refined service + listener
+    pub.send(w.RawFrame.from_points(stream_id=0, seq=0, t_ns=0, xyz=[[0.0, 0.0, 1.0]] * 17))
+    frames = sub.wait(timeout_s=0.1)           # sleeps until the daemon notifies, then takes every frame
+
+`RawPublisher.send` notifies the *event* service named like the raw service after each frame, so the daemon
+wakes at once instead of finding the frame at the end of its fallback cycle (`fallback_cycle_us`, 1 ms);
+`RefinedSubscriber.wait` sleeps on the event service named like the refined service, which the daemon
+notifies after each burst of refined frames. Plain ports work too (`open_raw_service(node)
+.publisher_builder().create()`), served on the fallback cycle.
 
 Running this file checks the layout (sizes and offsets) against the values the Rust test asserts.
 """
@@ -200,6 +206,75 @@ def open_refined_service(node, name: str = "skelfilt/refined"):
 def open_stats_service(node, name: str = "skelfilt/stats"):
     """Opens the stats service with the daemon's default limits (latest report kept as history)."""
     return _service(node, name, StatsFrame, 4, True, 1)
+
+
+def open_event_service(node, name: str):
+    """Opens (or creates) the iceoryx2 *event* service `name` with the daemon's default limits.
+
+    It is the companion of the publish-subscribe service of the same name (a different service: same name,
+    event messaging pattern), as `open_event_service` in crates/daemon/src/serve/mod.rs opens it: 16
+    notifiers, 16 listeners, 32 nodes.
+    """
+    import iceoryx2 as iox2
+
+    return (
+        node.service_builder(iox2.ServiceName.new(name))
+        .event()
+        .max_notifiers(16)
+        .max_listeners(16)
+        .max_nodes(32)
+        .open_or_create()
+    )
+
+
+class RawPublisher:
+    """A publisher of raw frames that notifies the daemon after sending (it then wakes at once)."""
+
+    def __init__(self, node, name: str = "skelfilt/raw"):
+        self.publisher = open_raw_service(node, name).publisher_builder().create()
+        self.notifier = open_event_service(node, name).notifier_builder().create()
+
+    def send(self, frame: RawFrame, *, notify: bool = True) -> int:
+        """Publishes `frame`; with `notify` (default) notifies the event service and returns how many
+        listeners (daemons, recorders) were woken. Send a burst with `notify=False` and call `notify()`
+        once at its end to wake them once."""
+        self.publisher.loan_uninit().write_payload(frame).send()
+        return self.notify() if notify else 0
+
+    def notify(self) -> int:
+        """Wakes the listeners of the raw event service; returns how many were notified."""
+        return int(self.notifier.notify())
+
+
+class RefinedSubscriber:
+    """A subscriber of refined frames that sleeps on the daemon's notifications instead of polling."""
+
+    def __init__(self, node, name: str = "skelfilt/refined", buffer: int = 256):
+        self.subscriber = open_refined_service(node, name).subscriber_builder().buffer_size(buffer).create()
+        self.listener = open_event_service(node, name).listener_builder().create()
+        self.notifications = 0
+
+    def receive(self) -> list[RefinedFrame]:
+        """Every refined frame received so far (copied out of shared memory), without waiting."""
+        got: list[RefinedFrame] = []
+        sample = self.subscriber.receive()
+        while sample is not None:
+            got.append(RefinedFrame.from_buffer_copy(sample.payload().contents))
+            sample = self.subscriber.receive()
+        return got
+
+    def wait(self, timeout_s: float) -> list[RefinedFrame]:
+        """The pending refined frames; if there are none, sleeps until the daemon notifies (or `timeout_s`
+        passes, rounded up by the kernel to its tick, about 4-10 ms) and takes what arrived."""
+        import iceoryx2 as iox2
+
+        got = self.receive()
+        if got:
+            # Consume the notifications of these frames so that the next wait sleeps.
+            self.notifications += len(self.listener.try_wait())
+            return got
+        self.notifications += len(self.listener.timed_wait(iox2.Duration.from_secs_f64(timeout_s)))
+        return self.receive()
 
 
 def is_missing(v: float) -> bool:

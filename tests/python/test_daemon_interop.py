@@ -54,15 +54,12 @@ def node():
     return iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
 
 
-def receive(node, sub, n: int, timeout: float = 5.0) -> list[wire.RefinedFrame]:
+def receive(sub: wire.RefinedSubscriber, n: int, timeout: float = 5.0) -> list[wire.RefinedFrame]:
+    """Refined frames until `n` arrived or `timeout` passed, sleeping on the daemon's notifications."""
     got: list[wire.RefinedFrame] = []
     deadline = time.monotonic() + timeout
     while len(got) < n and time.monotonic() < deadline:
-        sample = sub.receive()
-        while sample is not None:
-            got.append(wire.RefinedFrame.from_buffer_copy(sample.payload().contents))
-            sample = sub.receive()
-        node.wait(iox2.Duration.from_micros(500))
+        got.extend(sub.wait(timeout_s=0.05))
     return got
 
 
@@ -73,20 +70,38 @@ def test_layout_matches_rust():
 def test_python_publisher_and_subscriber_through_daemon(node):
     d = Daemon(prefix("roundtrip"))
     try:
-        raw = wire.open_raw_service(node, d.prefix + "skelfilt/raw")
-        refined = wire.open_refined_service(node, d.prefix + "skelfilt/refined")
-        sub = refined.subscriber_builder().buffer_size(256).create()
-        pub = raw.publisher_builder().create()
+        sub = wire.RefinedSubscriber(node, d.prefix + "skelfilt/refined")
+        pub = wire.RawPublisher(node, d.prefix + "skelfilt/raw")
+        got: list[wire.RefinedFrame] = []
+        woken = []
         for k in range(100):
-            pub.loan_uninit().write_payload(frame(5, k)).send()
-        got = receive(node, sub, 100)
+            # Each notification wakes the daemon's listener on the raw event service.
+            woken.append(pub.send(frame(5, k)))
+            if k % 10 == 9:
+                got.extend(receive(sub, k + 1 - len(got)))
+        assert min(woken) >= 1, woken
         assert [f.seq for f in got] == list(range(100))
+        # The daemon notified the refined event service, and the subscriber slept on it.
+        assert sub.notifications > 0
         assert all(f.stream_id == 5 and f.point_count == 17 for f in got)
         assert set(got[-1].flags()) == {"filtered"}
         for f, k in zip(got, range(100)):
             sent = frame(5, k)
             for j in range(17):
                 assert abs(f.xyz[3 * j] - sent.xyz[3 * j]) < 0.5
+    finally:
+        assert d.stop() == 0
+
+
+def test_a_publisher_that_does_not_notify_is_served_on_the_fallback_cycle(node):
+    d = Daemon(prefix("plain"))
+    try:
+        sub = wire.RefinedSubscriber(node, d.prefix + "skelfilt/refined")
+        pub = wire.open_raw_service(node, d.prefix + "skelfilt/raw").publisher_builder().create()
+        for k in range(30):
+            pub.loan_uninit().write_payload(frame(3, k)).send()
+        got = receive(sub, 30)
+        assert [f.seq for f in got] == list(range(30))
     finally:
         assert d.stop() == 0
 
@@ -99,25 +114,48 @@ def test_record_is_read_by_official_mcap_reader_and_replays(node, tmp_path):
         rec = subprocess.Popen([str(BIN), "record", "--mcap", str(path), "--max-messages", "120",
                                 "--service-prefix", pre], stdout=subprocess.PIPE, text=True)
         time.sleep(0.5)  # let the recorder connect before frames flow
-        raw = wire.open_raw_service(node, pre + "skelfilt/raw")
-        pub = raw.publisher_builder().create()
+        pub = wire.RawPublisher(node, pre + "skelfilt/raw")
         for k in range(60):
-            pub.loan_uninit().write_payload(frame(1, k)).send()
+            pub.send(frame(1, k))  # wakes the daemon and the recorder
             time.sleep(0.002)
         assert rec.wait(timeout=10) == 0
         summary = check_mcap.check(str(path))
         assert summary["raw"] == 60 and summary["refined"] == 60
         assert summary["compression"] == ["zstd"]
 
-        refined = wire.open_refined_service(node, pre + "skelfilt/refined")
-        sub = refined.subscriber_builder().buffer_size(256).create()
+        sub = wire.RefinedSubscriber(node, pre + "skelfilt/refined")
         # A new stream state is needed for the replayed seqs: replay onto a second daemon.
         d.stop()
         d = Daemon(pre)
         rep = subprocess.run([str(BIN), "replay", str(path), "--service-prefix", pre], capture_output=True,
                              text=True, timeout=20)
         assert rep.returncode == 0, rep.stderr
-        got = receive(node, sub, 60)
+        got = receive(sub, 60)
         assert [f.seq for f in got] == list(range(60))
     finally:
         d.stop()
+
+
+def test_refine_to_mcap_keeps_provenance_for_the_mcap_package_and_skelfilt_read(tmp_path):
+    import numpy as np
+    import skelfilt
+
+    data = Path(os.environ.get("SKELFILT_DATA", ROOT.parent / "shared" / "data"))
+    src = data / "gaps" / "btk_gait.trc"
+    out, flags = tmp_path / "gait.mcap", tmp_path / "flags.csv"
+    run = subprocess.run([str(BIN), "refine", str(src), "-o", str(out), "--preset", "pose2sim",
+                          "--provenance", str(flags)], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    frames = skelfilt.read(src).positions.shape[0]
+    # The official reader sees both channels, and the refined frames carry the pipeline's flags.
+    summary = check_mcap.check(str(out))
+    assert summary["raw"] == summary["refined"] == frames
+    assert {"filtered", "filled"} <= set(summary["provenance"])
+    refined = skelfilt.read(out, channel="refined")
+    codes = np.loadtxt(flags, delimiter=",", skiprows=1)[:, 2:].astype(np.uint8)
+    assert np.array_equal(np.asarray(refined.provenance).reshape(frames, -1), codes)
+    # The default (raw) channel holds the same coordinates, flagged only measured / missing.
+    raw = skelfilt.read(out)
+    assert np.array_equal(np.isnan(raw.positions), np.isnan(refined.positions))
+    assert np.allclose(raw.positions, refined.positions, equal_nan=True)
+    assert set(np.unique(raw.provenance)) <= {0, 5}

@@ -9,6 +9,11 @@
 //! Each channel's metadata holds `type_name`, `layout` (`docs/wire.md`), `units` (the configured wire units,
 //! `m` or `mm`) and, when `point_names` is configured, `point_names` (one per line), so that
 //! `skelfilt::io::read_mcap_bytes` (`skelfilt refine rec.mcap`, `skelfilt.read` in Python) names the points.
+//!
+//! [`record`] is event-driven like the daemon: it sleeps on the event services named like the input and the
+//! output services ([`EventWaiter`]), so it wakes as soon as a publisher notifies after sending raw frames or
+//! the daemon notifies after a burst of refined frames, and at the latest after `serve.poll_interval_us`, so
+//! the frames of publishers that do not notify are recorded all the same.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -18,7 +23,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use mcap::records::MessageHeader;
 
-use crate::serve::{DaemonConfig, ServeError, create_node, open_raw_service, open_refined_service};
+use crate::serve::{
+    DaemonConfig, EventWaiter, ServeError, create_node, open_raw_service, open_refined_service,
+};
 use crate::wire::{C_HEADER, RAW_TYPE_NAME, REFINED_TYPE_NAME, RawFrame, RefinedFrame};
 
 /// Schema encoding of our channels: the data is a C declaration of the payload.
@@ -68,6 +75,10 @@ pub struct RecordSummary {
     pub raw: u64,
     /// Refined frames written.
     pub refined: u64,
+    /// Wake-ups by a notification of the input or output event service.
+    pub wakeups_notified: u64,
+    /// Wake-ups at the end of a fallback cycle (`serve.poll_interval_us`) without a notification.
+    pub wakeups_timeout: u64,
 }
 
 fn wall_ns() -> u64 {
@@ -231,7 +242,7 @@ impl Recorder {
 }
 
 /// Records the configured raw and refined services into `options.path` until SIGINT/SIGTERM, the duration
-/// or the message limit.
+/// or the message limit, waking on their event services (see the module documentation).
 ///
 /// # Errors
 /// [`RecordError`] if iceoryx2 setup or writing fails.
@@ -255,6 +266,7 @@ pub fn record(config: &DaemonConfig, options: &RecordOptions) -> Result<RecordSu
         .buffer_size(config.serve.output_buffer)
         .create()
         .map_err(|e| ipc("create refined subscriber", &e))?;
+    let waiter = EventWaiter::open_all(&node, config, &[&config.services.input, &config.services.output])?;
     let mut recorder = Recorder::create_with_layout(
         &options.path,
         &config.services.input,
@@ -263,16 +275,18 @@ pub fn record(config: &DaemonConfig, options: &RecordOptions) -> Result<RecordSu
         &config.serve.point_names,
     )?;
     log::info!(
-        "recording `{}` and `{}` into {}",
+        "recording `{}` and `{}` into {}, waking on their event services or every {} us",
         config.services.input,
         config.services.output,
-        options.path.display()
+        options.path.display(),
+        config.serve.poll_interval_us
     );
     let started = Instant::now();
     let limit = options.max_messages.unwrap_or(u64::MAX);
-    let poll = Duration::from_micros(config.serve.poll_interval_us.max(1));
+    let cycle = Duration::from_micros(config.serve.poll_interval_us.max(1));
     let count = |r: &Recorder| r.summary().raw + r.summary().refined;
-    'outer: while node.wait(poll).is_ok() {
+    let (mut notified, mut timeouts, mut wait_errors) = (0_u64, 0_u64, 0_u64);
+    'outer: loop {
         while let Ok(Some(sample)) = raw_sub.receive() {
             recorder.write_raw(sample.payload(), wall_ns())?;
             if count(&recorder) >= limit {
@@ -285,13 +299,39 @@ pub fn record(config: &DaemonConfig, options: &RecordOptions) -> Result<RecordSu
                 break 'outer;
             }
         }
-        if options.duration.is_some_and(|d| started.elapsed() >= d) {
+        let timeout = match options.duration {
+            Some(d) => match d.checked_sub(started.elapsed()) {
+                Some(left) if !left.is_zero() => left.min(cycle),
+                _ => break,
+            },
+            None => cycle,
+        };
+        // `node.wait(0)` only checks for SIGINT/SIGTERM (iceoryx2's signal handler).
+        if node.wait(Duration::ZERO).is_err() {
             break;
         }
+        // Frames that arrive after the drains above leave their notification pending: no wake-up is lost.
+        match waiter.wait(timeout) {
+            Ok(0) => timeouts += 1,
+            Ok(_) => notified += 1,
+            Err(e) => {
+                // A failing wait (not a signal: that returns 0) falls back to sleeping one cycle.
+                wait_errors += 1;
+                if wait_errors.is_power_of_two() {
+                    log::warn!("waiting on the event services failed ({wait_errors} times): {e}");
+                }
+                if node.wait(timeout).is_err() {
+                    break;
+                }
+            }
+        }
     }
-    let summary = recorder.finish()?;
+    let mut summary = recorder.finish()?;
+    summary.wakeups_notified = notified;
+    summary.wakeups_timeout = timeouts;
     log::info!(
-        "recorded {} raw and {} refined frames",
+        "recorded {} raw and {} refined frames; woken {notified} times by notifications, {timeouts} by the \
+         fallback cycle",
         summary.raw,
         summary.refined
     );

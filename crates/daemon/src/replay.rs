@@ -2,12 +2,13 @@
 //! fast as possible (`--fast`).
 //!
 //! The raw channel is the one whose schema is named `SkelfiltRawFrameV1` (as `skelfilt record` writes it);
-//! the pacing follows the messages' `log_time`.
+//! the pacing follows the messages' `log_time`. After each frame it notifies the event service named like the
+//! raw service, so `skelfilt serve` (and `skelfilt record`) wake at once.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use crate::serve::{DaemonConfig, ServeError, create_node, open_raw_service};
+use crate::serve::{DaemonConfig, ServeError, create_node, open_event_service, open_raw_service};
 use crate::wire::{DecodeError, RAW_TYPE_NAME, RawFrame};
 
 /// Failure of [`read_raw_frames`] or [`replay`].
@@ -143,6 +144,13 @@ pub fn replay(config: &DaemonConfig, options: &ReplayOptions) -> Result<u64, Rep
         what: "create raw publisher".into(),
         detail: format!("{e:?}"),
     })?;
+    let notifier = open_event_service(&node, config, &config.services.input)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| ServeError::Ipc {
+            what: format!("create notifier on event service `{}`", config.services.input),
+            detail: format!("{e:?}"),
+        })?;
     log::info!(
         "replaying {} frames from {} onto `{}`{}",
         frames.len(),
@@ -168,6 +176,11 @@ pub fn replay(config: &DaemonConfig, options: &ReplayOptions) -> Result<u64, Rep
             detail: format!("{e:?}"),
         })?;
         sent += 1;
+        // Without listeners (no daemon yet) there is nothing to wake; a failed notification only costs the
+        // listeners their fallback cycle.
+        if let Err(e) = notifier.notify() {
+            log::debug!("cannot notify `{}` listeners: {e:?}", config.services.input);
+        }
     }
     log::info!(
         "replayed {sent} frames in {:.3} s",

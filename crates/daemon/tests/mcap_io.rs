@@ -291,3 +291,93 @@ fn refine_and_info_take_mcap_and_write_what_replay_reads() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn refine_to_mcap_keeps_provenance_in_a_refined_channel() {
+    let dir = scratch("provenance");
+    let input_path = data_dir().join("gaps/btk_gait.trc");
+    assert!(
+        input_path.is_file(),
+        "shared recording missing: {} (set SKELFILT_DATA)",
+        input_path.display()
+    );
+    let out_mcap = dir.join("gait.mcap");
+    let flags_csv = dir.join("flags.csv");
+    let out = skelfilt(&[
+        "refine",
+        input_path.to_str().unwrap(),
+        "-o",
+        out_mcap.to_str().unwrap(),
+        "--preset",
+        "pose2sim",
+        "--provenance",
+        flags_csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+
+    // The same run in-process: what the file must hold.
+    let input = skelfilt::io::read(&input_path).unwrap();
+    let expected = skelfilt::pipeline::Pipeline::preset("pose2sim")
+        .unwrap()
+        .run_offline(&input)
+        .unwrap()
+        .motion;
+    for flag in [Provenance::Filtered, Provenance::Filled] {
+        assert!(
+            expected.provenance().contains(&flag),
+            "the run has {flag:?} samples"
+        );
+    }
+
+    let bytes = std::fs::read(&out_mcap).unwrap();
+    let refined = McapOptions {
+        stream: None,
+        channel: FrameKind::Refined,
+    };
+    let back = read_mcap_bytes(&bytes, &out_mcap, &refined).unwrap();
+    assert_eq!(back.provenance(), expected.provenance(), "provenance identical");
+    assert_eq!(back.names(), expected.names());
+    assert_eq!(back.timestamps_ns(), expected.timestamps_ns());
+    assert_eq!(back.rate(), expected.rate());
+    for (i, (&want, &got)) in expected.positions().iter().zip(back.positions()).enumerate() {
+        #[expect(clippy::cast_possible_truncation, reason = "the file stores f32")]
+        let want = want as f32;
+        assert!(same_bits(want, got), "coordinate {i}: {want} -> {got}");
+    }
+    // The provenance CSV of the same run says the same, code for code.
+    let csv = std::fs::read_to_string(&flags_csv).unwrap();
+    let codes: Vec<u8> = csv
+        .lines()
+        .skip(1)
+        .flat_map(|l| l.split(',').skip(2).map(|c| c.parse::<u8>().unwrap()))
+        .collect();
+    let file_codes: Vec<u8> = back.provenance().iter().map(|p| p.code()).collect();
+    assert_eq!(codes, file_codes);
+
+    // info lists both channels; refine reads the refined channel; replay reads the raw one.
+    let out = skelfilt(&["info", out_mcap.to_str().unwrap()]);
+    let stdout = text(&out.stdout);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let frames = input.frames();
+    let points = input.points();
+    for channel in ["| raw | skelfilt/raw | 0 |", "| refined | skelfilt/refined | 0 |"] {
+        assert!(
+            stdout.contains(&format!("{channel} {frames} | {points} |")),
+            "{stdout}"
+        );
+    }
+    let again = dir.join("again.trc");
+    let out = skelfilt(&[
+        "refine",
+        out_mcap.to_str().unwrap(),
+        "--channel",
+        "refined",
+        "-o",
+        again.to_str().unwrap(),
+        "--preset",
+        "kalman",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(read_raw_frames(&out_mcap).unwrap().len(), frames);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

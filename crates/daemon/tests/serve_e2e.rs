@@ -474,3 +474,125 @@ fn slow_subscriber_loses_oldest_frames_and_sees_the_gap() {
     let s = daemon.stats_after(50);
     assert_eq!(s.publish_errors, 0, "a slow subscriber never blocks the daemon");
 }
+
+/// `config` with `serve.poll_interval_us` set (the fallback cycle of `skelfilt record`).
+fn with_record_cycle(config: &DaemonConfig, poll_interval_us: u64) -> DaemonConfig {
+    let mut c = config.clone();
+    c.serve.poll_interval_us = poll_interval_us;
+    c
+}
+
+/// Runs `skelfilt_daemon::record::record` in a thread until `max_messages`; returns once its refined
+/// subscriber and its listener on the output event service are connected (it has no other ones).
+fn start_recording(
+    client: &Client,
+    config: &DaemonConfig,
+    path: &std::path::Path,
+    max_messages: u64,
+) -> std::thread::JoinHandle<skelfilt_daemon::record::RecordSummary> {
+    let options = skelfilt_daemon::record::RecordOptions {
+        path: path.to_owned(),
+        duration: Some(Duration::from_secs(30)),
+        max_messages: Some(max_messages),
+    };
+    let thread_config = config.clone();
+    let handle = std::thread::spawn(move || {
+        skelfilt_daemon::record::record(&thread_config, &options).expect("record")
+    });
+    let event = open_event_service(&client.node, config, &config.services.output).expect("event service");
+    let deadline = Instant::now() + WAIT;
+    while client.refined.dynamic_config().number_of_subscribers() < 1
+        || event.dynamic_config().number_of_listeners() < 1
+    {
+        assert!(Instant::now() < deadline, "the recorder did not connect");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    handle
+}
+
+/// The bytes of `frames` (`RawFrame` equality is false for `NaN` coordinates).
+fn encoded(frames: &[RawFrame]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for f in frames {
+        f.encode(&mut out);
+    }
+    out
+}
+
+/// The frames of an MCAP recording: (raw, refined), in file order.
+fn recorded(path: &std::path::Path) -> (Vec<RawFrame>, Vec<RefinedFrame>) {
+    let bytes = std::fs::read(path).expect("read the recording");
+    let (mut raw, mut refined) = (Vec::new(), Vec::new());
+    for m in mcap::MessageStream::new(&bytes).expect("valid MCAP") {
+        let m = m.expect("message");
+        match m.channel.schema.as_ref().map(|s| s.name.as_str()) {
+            Some("SkelfiltRawFrameV1") => raw.push(RawFrame::decode(&m.data).expect("raw frame")),
+            Some("SkelfiltRefinedFrameV1") => {
+                refined.push(RefinedFrame::decode(&m.data).expect("refined frame"));
+            }
+            other => panic!("unexpected channel schema {other:?}"),
+        }
+    }
+    (raw, refined)
+}
+
+#[test]
+fn record_wakes_on_notifications_and_records_every_frame_of_a_serve_session() {
+    let p = prefix("record_events");
+    let daemon = Daemon::spawn(&p, None);
+    let client = Client::new(&daemon.config);
+    // A 1 s fallback cycle: the recording below ends in well under a second per frame only because the
+    // recorder wakes on the notifications of the publisher (raw) and the daemon (refined).
+    let config = with_record_cycle(&daemon.config, 1_000_000);
+    let path = std::env::temp_dir().join(format!("{}rec.mcap", p.replace('/', "_")));
+    let n = 60;
+    let recording = start_recording(&client, &config, &path, 2 * n);
+    let publisher = client.publisher();
+    let notifier = client.notifier(&daemon.config);
+    let sent: Vec<_> = (0..n).map(|k| frame(6, 17, k)).collect();
+    for f in &sent {
+        publisher.send_copy(*f).expect("send");
+        notifier.notify().expect("notify");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let summary = recording.join().expect("the recorder thread");
+    assert_eq!((summary.raw, summary.refined), (n, n), "every frame recorded");
+    // Frames 2 ms apart, each notified by the publisher and then by the daemon: the recorder wakes for
+    // (nearly) each of them, not once a second for all of them (a few may share a wake-up on a busy host).
+    assert!(
+        summary.wakeups_notified >= n / 4 && summary.wakeups_timeout <= 2,
+        "{summary:?}"
+    );
+    let (raw, refined) = recorded(&path);
+    assert_eq!(
+        encoded(&raw),
+        encoded(&sent),
+        "raw frames recorded bit for bit, in order"
+    );
+    assert_matches_offline(&daemon.config, &sent, &refined);
+    let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn record_polls_for_publishers_that_do_not_notify() {
+    // No daemon and a publisher that does not notify: only the fallback cycle wakes the recorder.
+    let p = prefix("record_poll");
+    let config = DaemonConfig::default().with_prefix(&p);
+    let client = Client::new(&config);
+    let config = with_record_cycle(&config, 1000);
+    let path = std::env::temp_dir().join(format!("{}rec.mcap", p.replace('/', "_")));
+    let n = 40;
+    let recording = start_recording(&client, &config, &path, n);
+    let publisher = client.publisher();
+    let sent: Vec<_> = (0..n).map(|k| frame(2, 5, k)).collect();
+    for f in &sent {
+        publisher.send_copy(*f).expect("send");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let summary = recording.join().expect("the recorder thread");
+    assert_eq!((summary.raw, summary.refined), (n, 0));
+    assert_eq!(summary.wakeups_notified, 0, "{summary:?}");
+    assert!(summary.wakeups_timeout > 0, "{summary:?}");
+    assert_eq!(encoded(&recorded(&path).0), encoded(&sent));
+    let _ = std::fs::remove_file(&path);
+}

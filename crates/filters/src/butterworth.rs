@@ -4,7 +4,9 @@
 //!
 //! The pieces follow `biquad-rs`: [`ButterworthParams`] validates the design once, [`SosCoefficients`] holds
 //! the sections apart from any state, [`SosState`] is the state of one channel, and [`ButterworthSos`] is the
-//! causal [`ScalarFilter`] built from them (timestamps, gaps, provenance).
+//! causal [`ScalarFilter`] built from them (timestamps, gaps, provenance). [`ButterworthBank`] runs the same
+//! filter over every channel of a frame at once (one frame grid, the section state of all channels side by
+//! side), equal to one [`ButterworthSos`] per channel bit for bit.
 //!
 //! ## Design
 //! ```text
@@ -47,6 +49,9 @@
 use crate::FrameClock;
 #[cfg(doc)]
 use crate::Provenance;
+#[cfg(feature = "alloc")]
+pub use crate::butterworth_bank::VecButterworthBank;
+pub use crate::butterworth_bank::{ButterworthBank, ButterworthChannel};
 use crate::grid::{GridCore, GridDriver};
 use crate::{GapPolicy, ParamError, Sample, ScalarFilter};
 

@@ -29,6 +29,7 @@ extern crate alloc;
 
 mod bank;
 pub mod butterworth;
+mod butterworth_bank;
 mod common;
 pub mod constraints;
 mod error;

@@ -1,9 +1,9 @@
 //! The hot paths of the Butterworth and Savitzky-Golay filters never allocate: 100 000 frames through 31-point
 //! banks (93 channels), with gaps, dropped frames and stale timestamps mixed in, under a counting allocator.
 
+use skelfilt_filters::butterworth::VecButterworthBank;
 use skelfilt_filters::{
-    Bank, ButterworthParams, ButterworthSos, Provenance, SavitzkyGolay, SavitzkyGolayParams, ScalarFilter,
-    VecBank,
+    Bank, ButterworthParams, ButterworthSos, Provenance, SavitzkyGolay, SavitzkyGolayParams, VecBank,
 };
 
 mod common;
@@ -13,8 +13,12 @@ use common::alloc::allocations;
 const POINTS: usize = 31;
 const FRAMES: usize = 100_000;
 
-/// Runs `FRAMES` frames through `bank`; returns the allocations counted while stepping and a checksum.
-fn run<F: ScalarFilter>(bank: &mut VecBank<F>, frames: usize) -> (u64, f64, usize) {
+/// Runs `frames` frames through `step_frame` (a bank's); returns the allocations counted while stepping, a
+/// checksum and the number of predicted samples.
+fn run(
+    frames: usize,
+    mut step_frame: impl FnMut(i64, &[f64], &mut [f64], &mut [Provenance]),
+) -> (u64, f64, usize) {
     let n = POINTS * 3;
     let mut input = vec![0.0; n];
     let mut output = vec![0.0; n];
@@ -35,7 +39,7 @@ fn run<F: ScalarFilter>(bank: &mut VecBank<F>, frames: usize) -> (u64, f64, usiz
                 phase.sin() * 100.0 + 500.0
             };
         }
-        bank.step_frame(stamp, &input, &mut output, &mut flags);
+        step_frame(stamp, &input, &mut output, &mut flags);
         if flags[frame % n].has_value() {
             sum += output[frame % n];
         }
@@ -50,7 +54,7 @@ fn stepping_banks_does_not_allocate() {
     for (order, frames) in [(2, FRAMES / 10), (4, FRAMES / 10), (8, FRAMES)] {
         let filter = ButterworthSos::new(ButterworthParams::new(order, 6.0, 100.0).unwrap());
         let mut bank: VecBank<ButterworthSos> = Bank::uniform(POINTS, &filter);
-        let (allocs, sum, predicted) = run(&mut bank, frames);
+        let (allocs, sum, predicted) = run(frames, |t, x, y, f| bank.step_frame(t, x, y, f));
         assert_eq!(
             allocs, 0,
             "Butterworth order {order}: {allocs} allocations in {frames} frames"
@@ -62,7 +66,7 @@ fn stepping_banks_does_not_allocate() {
     for (window, frames) in [(17, FRAMES / 10), (31, FRAMES / 10), (64, FRAMES)] {
         let filter = SavitzkyGolay::new(SavitzkyGolayParams::new(window, 3, 100.0).unwrap());
         let mut bank: VecBank<SavitzkyGolay> = Bank::uniform(POINTS, &filter);
-        let (allocs, sum, predicted) = run(&mut bank, frames);
+        let (allocs, sum, predicted) = run(frames, |t, x, y, f| bank.step_frame(t, x, y, f));
         assert_eq!(
             allocs, 0,
             "Savitzky-Golay W = {window}: {allocs} allocations in {frames} frames"
@@ -76,4 +80,21 @@ fn stepping_banks_does_not_allocate() {
     let bank: VecBank<ButterworthSos> = Bank::uniform(POINTS, &filter);
     assert!(allocations() > before);
     drop(bank);
+}
+
+#[test]
+fn stepping_a_butterworth_frame_bank_does_not_allocate() {
+    // The same frames (gaps, dropped frames, repeated timestamps) through the frame-level bank.
+    let n = POINTS * 3;
+    for (order, frames) in [(2, FRAMES / 10), (8, FRAMES)] {
+        let mut bank = VecButterworthBank::new(ButterworthParams::new(order, 6.0, 100.0).unwrap(), n);
+        let (allocs, sum, predicted) = run(frames, |t, x, y, f| bank.step_frame(t, x, y, f));
+        assert_eq!(
+            allocs, 0,
+            "ButterworthBank order {order}: {allocs} allocations in {frames} frames"
+        );
+        assert!(sum.is_finite() && sum > 0.0, "outputs were produced");
+        assert!(predicted > 0, "gaps were bridged");
+        assert!(bank.stale_timestamps() > 0 && bank.dropped_frames() > 0);
+    }
 }

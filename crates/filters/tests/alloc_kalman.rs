@@ -1,11 +1,11 @@
-//! Counting-allocator proof: stepping every Kalman observer (order 0/1/2, robust, fixed-lag) over 31 points
-//! allocates nothing. `cargo test --release -p skelfilt-filters --test alloc_kalman` runs the full 100 000
-//! frames per observer; an unoptimised build (debug `nalgebra` is ~50x slower) runs 1 000, which still crosses
+//! Counting-allocator proof: stepping every Kalman observer (order 0/1/2, robust, adaptive noise, fixed-lag) over
+//! 31 points allocates nothing. `cargo test --release -p skelfilt-filters --test alloc_kalman` runs the full
+//! 100 000 frames per observer; an unoptimised build (debug `nalgebra` is ~50x slower) runs 1 000, which still crosses
 //! every path (missing samples, a long gap and re-initialisation, outliers, a stale timestamp).
 //!
 //! Only allocations made by the test's own thread are counted (the test harness may allocate on its thread).
 
-use skelfilt_filters::kalman::{FixedLag, Kalman, KalmanParams, RobustParams};
+use skelfilt_filters::kalman::{AdaptiveNoise, FixedLag, Kalman, KalmanParams, RobustParams};
 use skelfilt_filters::{GapPolicy, PointBank, PointFilter, Provenance, VecPointBank};
 
 mod common;
@@ -60,7 +60,8 @@ fn stepping_kalman_observers_does_not_allocate() {
     let r = 4.0;
     let gap = GapPolicy::new(10);
     let robust = RobustParams::new(0.9999).unwrap();
-    let cases: [(&str, (usize, [usize; 6])); 6] = [
+    let adaptive = AdaptiveNoise::default();
+    let cases: [(&str, (usize, [usize; 6])); 8] = [
         (
             "order 0",
             count(&Kalman::new(KalmanParams::<1>::new(q, r).unwrap().with_gap(gap))),
@@ -80,6 +81,25 @@ fn stepping_kalman_observers_does_not_allocate() {
                     .unwrap()
                     .with_gap(gap)
                     .with_robust(robust),
+            )),
+        ),
+        (
+            "adaptive robust per-coordinate order 1",
+            count(&Kalman::new(
+                KalmanParams::<2>::new(q, r)
+                    .unwrap()
+                    .with_gap(gap)
+                    .with_robust(RobustParams::per_coordinate(0.9999).unwrap())
+                    .with_adaptive_noise(adaptive),
+            )),
+        ),
+        (
+            "adaptive fixed-lag order 1, lag 5",
+            count(&FixedLag::<2, 5>::new(
+                KalmanParams::<2>::new(q, r)
+                    .unwrap()
+                    .with_gap(gap)
+                    .with_adaptive_noise(adaptive),
             )),
         ),
         (

@@ -143,21 +143,28 @@ impl Dictionary {
     /// [`DictionaryLoadError`] naming the malformed JSON or the inconsistent field.
     pub fn from_json(json: &str) -> Result<Self, DictionaryLoadError> {
         let raw: Self = serde_json::from_str(json).map_err(DictionaryLoadError::Json)?;
-        let checked =
-            Self::from_atoms(raw.dim, &raw.data, &raw.mean).map_err(DictionaryLoadError::Invalid)?;
-        let unit = raw.data.chunks_exact(raw.dim.max(1)).all(|atom| {
+        raw.checked().map_err(DictionaryLoadError::Invalid)
+    }
+
+    /// A deserialised dictionary checked like [`Dictionary::from_atoms`]: its stored atoms kept bit for bit when
+    /// they are unit already (as written by [`Dictionary::to_json`]), normalised otherwise.
+    ///
+    /// # Errors
+    /// [`LowRankError::InvalidParameter`] naming the inconsistent field.
+    pub(crate) fn checked(self) -> Result<Self, LowRankError> {
+        let checked = Self::from_atoms(self.dim, &self.data, &self.mean)?;
+        let unit = self.data.chunks_exact(self.dim.max(1)).all(|atom| {
             let norm = atom.iter().map(|v| v * v).sum::<f64>().sqrt();
             (norm - 1.0).abs() < 1e-12
         });
-        if checked.atoms == raw.atoms {
-            // Keep the stored atoms bit for bit when they are unit already (as written by `to_json`).
-            Ok(if unit { raw } else { checked })
+        if checked.atoms == self.atoms {
+            Ok(if unit { self } else { checked })
         } else {
-            Err(DictionaryLoadError::Invalid(LowRankError::InvalidParameter {
+            Err(LowRankError::InvalidParameter {
                 name: "atoms",
-                value: raw.atoms as f64,
+                value: self.atoms as f64,
                 reason: "disagrees with the length of data",
-            }))
+            })
         }
     }
 

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use skelfilt_filters::Provenance;
 
 use crate::error::check;
-use crate::lowdim_kalman::FormatTag;
+use crate::lowdim_kalman::{TaggedJsonError, from_tagged_json};
 use crate::{Dictionary, DictionaryLoadError, KsvdParams, LowRankError, Mat, MatRef, OmpWorkspace};
 
 /// The `format` tag of a saved [`DictionaryModel`].
@@ -200,14 +200,15 @@ impl DictionaryModel {
     /// # Errors
     /// [`DictionaryModelLoadError`] naming what is wrong.
     pub fn from_json(json: &str) -> Result<Self, DictionaryModelLoadError> {
-        let tag: FormatTag = serde_json::from_str(json).map_err(DictionaryModelLoadError::Json)?;
-        if tag.format != DICTIONARY_FORMAT {
-            return Err(DictionaryModelLoadError::Format { found: tag.format });
-        }
-        let raw: Self = serde_json::from_str(json).map_err(DictionaryModelLoadError::Json)?;
-        // Re-check the dictionary through its own loader.
-        let text = raw.dictionary.to_json().map_err(DictionaryModelLoadError::Json)?;
-        let dictionary = Dictionary::from_json(&text).map_err(DictionaryModelLoadError::Dictionary)?;
+        let raw: Self = from_tagged_json(json, DICTIONARY_FORMAT).map_err(|e| match e {
+            TaggedJsonError::Json(e) => DictionaryModelLoadError::Json(e),
+            TaggedJsonError::Format(found) => DictionaryModelLoadError::Format { found },
+        })?;
+        // The dictionary checked as its own loader checks it.
+        let dictionary = raw
+            .dictionary
+            .checked()
+            .map_err(|e| DictionaryModelLoadError::Dictionary(DictionaryLoadError::Invalid(e)))?;
         let dim = dictionary.dim();
         let invalid = DictionaryModelLoadError::Invalid;
         check(

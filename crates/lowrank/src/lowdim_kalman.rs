@@ -32,6 +32,7 @@
 
 use faer::linalg::solvers::Solve as _;
 use faer::{Mat, MatRef, Side};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::Provenance;
 use skelfilt_filters::kalman::{TransitionModel, WienerProcess};
@@ -560,12 +561,10 @@ impl LowDimModel {
     /// # Errors
     /// [`LowDimLoadError`] naming the malformed JSON, the wrong format tag or the inconsistent field.
     pub fn from_json(json: &str) -> Result<Self, LowDimLoadError> {
-        // The tag first, so another kind of file is named as such rather than as a missing field.
-        let tag: FormatTag = serde_json::from_str(json).map_err(LowDimLoadError::Json)?;
-        if tag.format != LOWDIM_FORMAT {
-            return Err(LowDimLoadError::Format { found: tag.format });
-        }
-        let model: Self = serde_json::from_str(json).map_err(LowDimLoadError::Json)?;
+        let model: Self = from_tagged_json(json, LOWDIM_FORMAT).map_err(|e| match e {
+            TaggedJsonError::Json(e) => LowDimLoadError::Json(e),
+            TaggedJsonError::Format(found) => LowDimLoadError::Format { found },
+        })?;
         model.validate().map_err(LowDimLoadError::Invalid)?;
         Ok(model)
     }
@@ -588,10 +587,28 @@ impl LowDimModel {
 
 /// The `format` field of a model file (empty when absent).
 #[derive(Deserialize)]
-pub(crate) struct FormatTag {
+struct FormatTag {
     /// The tag.
     #[serde(default)]
-    pub(crate) format: String,
+    format: String,
+}
+
+/// Why [`from_tagged_json`] failed; each model's loader maps it into its own error enum.
+pub(crate) enum TaggedJsonError {
+    /// The text is not JSON of the model.
+    Json(serde_json::Error),
+    /// The `format` tag found differs from the expected one.
+    Format(String),
+}
+
+/// Parses a model file of type `T` whose `format` field must be `format`. The tag is read first, so another
+/// kind of file is named as such rather than as a missing field.
+pub(crate) fn from_tagged_json<T: DeserializeOwned>(json: &str, format: &str) -> Result<T, TaggedJsonError> {
+    let tag: FormatTag = serde_json::from_str(json).map_err(TaggedJsonError::Json)?;
+    if tag.format != format {
+        return Err(TaggedJsonError::Format(tag.format));
+    }
+    serde_json::from_str(json).map_err(TaggedJsonError::Json)
 }
 
 /// Frame `row` centred on the centroid of its points (with `translation`), and the centroid.

@@ -6,12 +6,26 @@ use faer::{MatMut, MatRef};
 use crate::error::check;
 use crate::{LowRankError, Mask};
 
-/// When an iterative method stops.
+/// When an iterative method stops: at most `max_iterations`, and converged once the method's residual is at
+/// most `tolerance`. Every residual is relative to the data's scale, so one tolerance fits millimetres and
+/// metres alike (scaling the data by any factor leaves the iterations unchanged):
+///
+/// ```text
+/// truncated SVD (SVDimpute)  ||P_Omega^perp(Z_new - Z_old)||_F^2 / ||P_Omega(X)||_F^2
+///                            (Mazumder, Hastie & Tibshirani 2010, JMLR 11, step 2(a)ii, against the data)
+/// SoftImpute                 ||Z_new - Z_old||_F^2 / ||Z_old||_F^2        (the same paper, step 2(a)ii)
+/// SVT                        ||P_Omega(X_k - M)||_F / ||P_Omega(M)||_F
+///                            (Cai, Candes & Shen 2010, SIAM J. Optim. 20(4), eq. (5.5))
+/// RPCA                       ||P_Omega(D - A - E)||_F / ||P_Omega(D)||_F  (Lin, Chen & Ma 2010, inexact ALM)
+/// NNMF                       one iteration's decrease of the masked squared error over its value at the start
+/// PCA fill refinement        largest change of a filled entry, in column standard deviations
+/// ```
+/// Each method's parameters name its residual again where its `stopping` field is documented.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stopping {
     /// Most iterations before [`LowRankError::NotConverged`] is returned.
     pub max_iterations: usize,
-    /// The method's relative residual at which it has converged.
+    /// The method's relative residual (above) at which it has converged.
     pub tolerance: f64,
 }
 

@@ -453,19 +453,10 @@ impl SvdScratch {
                 residual2 += e2;
             }
             if kept == k {
-                // The smallest Ritz value is above tau^2: the block is too small. Grow it with fresh columns of B
-                // (or give up near full rank, where the full decomposition is cheaper).
-                if k + MARGIN >= r {
+                // The smallest Ritz value is above tau^2: the block is too small.
+                if !p.grow_block(b) {
                     return None;
                 }
-                let grown = k + MARGIN;
-                for j in k..grown {
-                    for i in 0..r {
-                        p.q[(i, j)] = b[(i, j)];
-                    }
-                }
-                orthonormalise(&mut p.q, k, grown);
-                p.k = grown;
                 continue;
             }
             if m >= kept && m > 0 {
@@ -512,19 +503,10 @@ impl SvdScratch {
                     break;
                 }
                 if m == k {
-                    if k + MARGIN >= r {
+                    // Every Ritz pair has converged, yet the rest of the spectrum may still exceed tau^2.
+                    if !p.grow_block(b) {
                         return None;
                     }
-                    // Every Ritz pair has converged, yet the rest of the spectrum may still exceed tau^2: grow
-                    // the block with fresh columns of B.
-                    let grown = k + MARGIN;
-                    for j in k..grown {
-                        for i in 0..r {
-                            p.q[(i, j)] = b[(i, j)];
-                        }
-                    }
-                    orthonormalise(&mut p.q, k, grown);
-                    p.k = grown;
                     continue;
                 }
             }
@@ -640,6 +622,25 @@ impl PartialBuffers {
             skip: 0,
             backoff: 1,
         }
+    }
+
+    /// Grows the block by `MARGIN` fresh columns of `b` (the next ones after the block), orthonormalised against
+    /// it, and returns `true`; returns `false` and leaves the block as it is near full rank (`k + MARGIN >= r`),
+    /// where the full decomposition is cheaper.
+    fn grow_block(&mut self, b: MatRef<'_, f64>) -> bool {
+        let (k, r) = (self.k, self.q.nrows());
+        if k + MARGIN >= r {
+            return false;
+        }
+        let grown = k + MARGIN;
+        for j in k..grown {
+            for i in 0..r {
+                self.q[(i, j)] = b[(i, j)];
+            }
+        }
+        orthonormalise(&mut self.q, k, grown);
+        self.k = grown;
+        true
     }
 }
 

@@ -12,7 +12,17 @@ use crate::{LowRankError, Mask};
 /// Parameters of [`svt_complete`] and [`SvtWorkspace`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SvtParams {
-    /// Singular value threshold `tau`; `None` is the paper's `5 sqrt(m n)` (their `tau = 5 n` for `n x n`).
+    /// Singular value threshold `tau`; `None` is the norm of the observed data, the scale-free form of the
+    /// paper's `tau = 5 n`:
+    ///
+    /// ```text
+    /// tau = ||P_Omega(M)||_F
+    /// ```
+    /// Cai, Candes & Shen (2010, section 5.1.1) set `tau = 5 n` for `n x n` test matrices `M = M_L M_R^T` with
+    /// standard normal factors, where `||P_Omega(M)||_F ~ sqrt(p r) n`: over their table 5.1 that is `0.6` to
+    /// `4.6 ||P_Omega(M)||_F`. A `tau` in the data's units (`Threshold::Absolute(5 sqrt(m n))`) is not
+    /// scale-free: in metres it is above the whole spectrum of a skeleton recording and SVT needs thousands of
+    /// iterations; in millimetres it barely thresholds.
     pub tau: Option<Threshold>,
     /// Step size `delta`; `None` is the paper's `1.2 m n / |Omega|` (1.2 over the observed fraction).
     pub step: Option<f64>,
@@ -143,7 +153,7 @@ impl WindowMethod for SvtWorkspace {
         mask.validate(data)?;
         let observed_norm = frobenius_masked(data, mask);
         let tau = match self.params.tau {
-            None => 5.0 * ((rows * cols) as f64).sqrt(),
+            None => observed_norm,
             Some(t) => {
                 let svd = &mut self.svd;
                 let mut start = estimate.rb_mut();

@@ -6,7 +6,7 @@ use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::error::check;
 use crate::method::{self, Solution, Step, Stopping, WindowMethod};
-use crate::svd::SvdScratch;
+use crate::svd::{SvdScratch, frobenius_masked};
 use crate::{LowRankError, Mask};
 
 /// How many singular triplets a truncated SVD keeps.
@@ -113,13 +113,25 @@ pub fn gavish_donoho_soft_threshold(values: &[f64], rows: usize, cols: usize) ->
     gavish_donoho_threshold(values, rows, cols) * (1.0 + beta.sqrt()) / lambda_star
 }
 
+/// Stopping tolerance of the cold start's SoftImpute fill (or the imputation's own tolerance when looser): a
+/// squared change of `1e-6` of the data's scale, a relative change of `1e-3`, is close enough for the hard
+/// threshold to pick its rank from.
+const WARM_UP_TOLERANCE: f64 = 1e-6;
+
 /// Parameters of [`tsvd_denoise`] and [`TsvdWorkspace`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TsvdParams {
     /// How many singular triplets to keep.
     pub rank: RankRule,
-    /// Stopping rule of the imputation loop, used only when entries are missing: it stops when
-    /// `||Z_new - Z_old||_F^2 / ||Z_old||_F^2 < tolerance`.
+    /// Stopping rule of the imputation loop, used only when entries are missing: it stops when the change of
+    /// the imputed entries is small against the scale of the data,
+    ///
+    /// ```text
+    /// ||P_Omega^perp(Z_new - Z_old)||_F^2 / ||P_Omega(X)||_F^2 <= tolerance
+    /// ```
+    /// (the squared relative change of Mazumder, Hastie & Tibshirani 2010, step 2(a)ii, measured against the
+    /// observed data rather than the missing entries' own size: scale-free, and not tightened when few entries
+    /// are missing).
     pub stopping: Stopping,
     /// Return observed entries unchanged (fill gaps only) instead of their low-rank estimate.
     pub keep_observed: bool,
@@ -172,6 +184,7 @@ pub struct TsvdOutput {
 ///
 /// ```text
 /// cold:  Z_0 = fixed point of  Z = S_lambda(P_Omega(X) + P_Omega^perp(Z))  from column means
+///        (to a squared change of 1e-6 of ||P_Omega(X)||_F^2, or the tolerance when looser)
 /// Z_{k+1} = H_r(P_Omega(X) + P_Omega^perp(Z_k))
 /// ```
 #[derive(Debug)]
@@ -255,16 +268,19 @@ impl WindowMethod for TsvdWorkspace {
         }
         method::start_filled(data, mask, estimate.rb_mut(), self.filled.as_mut(), warm)?;
         let (rule, stopping) = (self.params.rank, self.params.stopping);
+        let scale = frobenius_masked(data, mask).powi(2);
         let (svd, filled) = (&mut self.svd, &mut self.filled);
         if !warm {
             // Fill, then denoise: column means are too far from the truth for a hard threshold to start from
             // (they look like noise, the threshold picks too low a rank, and the imputation settles on it), so
             // a cold start first completes the matrix by SoftImpute at the Gavish-Donoho noise edge, which is
-            // convex and does not depend on its start.
+            // convex and does not depend on its start. It is only a start, so it stops at the looser of the
+            // tolerance and `WARM_UP_TOLERANCE`: on clean data the noise edge is small and SoftImpute's last
+            // digits take hundreds of iterations that the hard threshold then redoes anyway.
             svd.compute(filled.as_ref())?;
             let lambda = gavish_donoho_soft_threshold(svd.values(), rows, cols);
             method::iterate(
-                stopping,
+                Stopping::new(stopping.max_iterations, stopping.tolerance.max(WARM_UP_TOLERANCE)),
                 false,
                 data,
                 mask,
@@ -272,7 +288,7 @@ impl WindowMethod for TsvdWorkspace {
                 |_, mut estimate| {
                     let rank = svd.shrink(filled.as_ref(), lambda, estimate.rb_mut())?;
                     Ok(Step::new(
-                        update_missing(mask, estimate.as_ref(), filled.as_mut()),
+                        update_missing(mask, estimate.as_ref(), filled.as_mut(), scale),
                         rank,
                     ))
                 },
@@ -294,7 +310,7 @@ impl WindowMethod for TsvdWorkspace {
                 let picked = rule.select(svd.values(), rows, cols);
                 let current = *rank.get_or_insert(picked);
                 svd.truncate(current, estimate.rb_mut());
-                let residual = update_missing(mask, estimate.as_ref(), filled.as_mut());
+                let residual = update_missing(mask, estimate.as_ref(), filled.as_mut(), scale);
                 let go_on = residual <= stopping.tolerance && picked > current;
                 if go_on {
                     rank = Some(picked);
@@ -313,24 +329,23 @@ impl WindowMethod for TsvdWorkspace {
     }
 }
 
-/// Copies the missing entries of `estimate` into `filled` and returns their relative change,
-/// `||Z_new - Z_old||_F^2 / ||Z_old||_F^2` over the missing entries.
-fn update_missing(mask: &Mask, estimate: MatRef<'_, f64>, filled: MatMut<'_, f64>) -> f64 {
+/// Copies the missing entries of `estimate` into `filled` and returns their change relative to the data's
+/// scale, `||P_Omega^perp(Z_new - Z_old)||_F^2 / scale` with `scale = ||P_Omega(X)||_F^2` (the absolute change
+/// when the observed data are all zero).
+fn update_missing(mask: &Mask, estimate: MatRef<'_, f64>, filled: MatMut<'_, f64>, scale: f64) -> f64 {
     let mut filled = filled;
     let mut change = 0.0;
-    let mut size = 0.0;
     for j in 0..estimate.ncols() {
         for i in 0..estimate.nrows() {
             if !mask.get(i, j) {
                 let z = estimate[(i, j)];
                 let old = filled[(i, j)];
                 change += (z - old) * (z - old);
-                size += old * old;
                 filled[(i, j)] = z;
             }
         }
     }
-    if size > 0.0 { change / size } else { change }
+    if scale > 0.0 { change / scale } else { change }
 }
 
 /// Truncated SVD denoising of `data` (missing where `mask` is `false`); allocates its workspace.

@@ -9,7 +9,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 use skelfilt::Provenance;
-use skelfilt::filters::{ButterworthParams, FrameGrid, GapPolicy, GapState, GridStep, SosCoefficients};
+use skelfilt::filters::butterworth::VecButterworthBank;
+use skelfilt::filters::{ButterworthParams, GapPolicy};
 use skelfilt::ops::savgol::SavgolFilter;
 use skelfilt::ops::zero_phase::{FiltfiltFramesWorkspace, filtfilt_sos_frames_into, sosfiltfilt_padlen};
 
@@ -38,167 +39,18 @@ fn with_flags<'py>(
     }
 }
 
-/// The causal Butterworth of `ButterworthSos` over every channel of a frame, stepped a frame at a time: one
-/// shared [`FrameGrid`] (every channel sees the same timestamps) and the section states laid out channel-major
-/// per section, so that the common frame (every channel measured and running, one period on) is one
-/// channel-parallel pass. Each channel follows `ButterworthSos::step` exactly (same operations, same gap and
-/// restart rules): the Python tests compare it bit for bit with the pipeline's `ButterworthSos` bank.
-///
-/// ```text
-/// per section s, channel c:  y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y;  x = y
-/// (scipy's sosfilt, transposed direct form II; start z = sosfilt_zi(sos) * x0 at the first measurement)
-/// ```
-#[derive(Debug, Clone)]
-struct ButterworthFrames {
-    coeffs: SosCoefficients,
-    gap_policy: GapPolicy,
-    grid: FrameGrid,
-    /// `z0[s * channels + c]`, `z1[s * channels + c]`: the state of section `s` of channel `c`.
-    z0: Vec<f64>,
-    z1: Vec<f64>,
-    primed: Vec<bool>,
-    /// Channels not primed (a fast frame needs none).
-    unprimed: usize,
-    gaps: Vec<GapState>,
-    /// The last output of every channel and its flag.
-    last: Vec<f64>,
-    last_flags: Vec<Provenance>,
-}
-
-impl ButterworthFrames {
-    fn new(params: &ButterworthParams, channels: usize) -> Self {
-        let coeffs = params.coefficients();
-        let n = coeffs.len() * channels;
-        Self {
-            coeffs,
-            gap_policy: params.gap_policy(),
-            grid: FrameGrid::new(params.fs_hz()),
-            z0: vec![0.0; n],
-            z1: vec![0.0; n],
-            primed: vec![false; channels],
-            unprimed: channels,
-            gaps: vec![GapState::new(); channels],
-            last: vec![f64::NAN; channels],
-            last_flags: vec![Provenance::Missing; channels],
-        }
-    }
-
-    fn channels(&self) -> usize {
-        self.primed.len()
-    }
-
-    /// One sample of channel `c` through the cascade (`SosCoefficients::step`).
-    fn step_channel(&mut self, c: usize, x: f64) -> f64 {
-        let n = self.channels();
-        let mut v = x;
-        for (k, s) in self.coeffs.sections().iter().enumerate() {
-            let (a, b) = (&mut self.z0[k * n + c], &mut self.z1[k * n + c]);
-            let y = s[0] * v + *a;
-            *a = s[1] * v - s[4] * y + *b;
-            *b = s[2] * v - s[5] * y;
-            v = y;
-        }
-        v
-    }
-
-    /// Starts channel `c` in the steady state of `x0` (`SosState::steady`).
-    fn prime(&mut self, c: usize, x0: f64) {
-        let n = self.channels();
-        for (k, u) in self.coeffs.steady_state_unit()[..self.coeffs.len()]
-            .iter()
-            .enumerate()
-        {
-            self.z0[k * n + c] = u[0] * x0;
-            self.z1[k * n + c] = u[1] * x0;
-        }
-        if !self.primed[c] {
-            self.primed[c] = true;
-            self.unprimed -= 1;
-        }
-    }
-
-    /// One missing frame of channel `c`: bridge it or give up (`ButterworthSos::bridge`).
-    fn bridge(&mut self, c: usize) -> bool {
-        if !self.primed[c] {
-            (self.last[c], self.last_flags[c]) = (f64::NAN, Provenance::Missing);
-            return false;
-        }
-        if self.gaps[c].missing(self.gap_policy) {
-            let y = self.step_channel(c, self.last[c]);
-            (self.last[c], self.last_flags[c]) = (y, Provenance::Predicted);
-            true
-        } else {
-            self.primed[c] = false;
-            self.unprimed += 1;
-            (self.last[c], self.last_flags[c]) = (f64::NAN, Provenance::Missing);
-            false
-        }
-    }
-
-    /// Steps every channel with the frame `input` taken at `t_ns`, leaving the outputs in `self.last` and
-    /// `self.last_flags`.
-    fn step(&mut self, t_ns: i64, input: &[f64]) {
-        let n = self.channels();
-        match self.grid.advance(t_ns) {
-            GridStep::Stale => return,
-            GridStep::First => {}
-            GridStep::Advance { skipped } => {
-                for c in 0..n {
-                    for _ in 0..skipped {
-                        if !self.bridge(c) {
-                            break;
-                        }
-                    }
-                }
-            }
-        }
-        if n == 0 {
-            return;
-        }
-        if self.unprimed == 0 && input.iter().all(|v| v.is_finite()) {
-            // The common frame: every channel measured and running, all channels side by side.
-            self.gaps.fill(GapState::new());
-            self.last_flags.fill(Provenance::Filtered);
-            self.last.copy_from_slice(input);
-            for ((s, za), zb) in self
-                .coeffs
-                .sections()
-                .iter()
-                .zip(self.z0.chunks_exact_mut(n))
-                .zip(self.z1.chunks_exact_mut(n))
-            {
-                for ((v, a), b) in self.last.iter_mut().zip(za.iter_mut()).zip(zb.iter_mut()) {
-                    let x = *v;
-                    let y = s[0] * x + *a;
-                    *a = s[1] * x - s[4] * y + *b;
-                    *b = s[2] * x - s[5] * y;
-                    *v = y;
-                }
-            }
-            return;
-        }
-        for (c, &x) in input.iter().enumerate() {
-            if x.is_finite() {
-                self.gaps[c].measured();
-                if !self.primed[c] {
-                    self.prime(c, x);
-                }
-                let y = self.step_channel(c, x);
-                (self.last[c], self.last_flags[c]) = (y, Provenance::Filtered);
-            } else {
-                self.bridge(c);
-            }
-        }
-    }
-}
-
 /// The state of a stream: built for the first frame.
 struct Stream {
-    filter: ButterworthFrames,
+    /// Every channel of the frame through one `ButterworthBank` (equal to the pipeline's per-channel
+    /// `ButterworthSos` bit for bit: the Python tests compare them).
+    filter: VecButterworthBank,
     /// Shape of the last frame (outputs are shaped like it).
     shape: Vec<usize>,
     /// The frame, copied (so that `out` may be the input array itself).
     input: Vec<f64>,
+    /// The outputs when no `out=` is given, and the flags of every frame.
+    output: Vec<f64>,
+    flags: Vec<Provenance>,
     codes: Vec<u8>,
     clock: StreamClock,
 }
@@ -216,9 +68,11 @@ pub struct PyButterworth {
 impl PyButterworth {
     fn start(&self, shape: &[usize], values: usize) -> Stream {
         Stream {
-            filter: ButterworthFrames::new(&self.params, values),
+            filter: VecButterworthBank::new(self.params, values),
             shape: shape.to_vec(),
             input: vec![0.0; values],
+            output: vec![f64::NAN; values],
+            flags: vec![Provenance::Missing; values],
             codes: vec![0; values],
             clock: StreamClock::new(self.params.fs_hz()),
         }
@@ -304,16 +158,17 @@ impl PyButterworth {
             })?;
             let dst = rw.as_slice_mut().map_err(value_error)?;
             let t = stream.clock.next_t_ns(t_ns);
-            stream.filter.step(t, &stream.input);
-            dst.copy_from_slice(&stream.filter.last);
+            stream.filter.step_frame(t, &stream.input, dst, &mut stream.flags);
             o.clone()
         } else {
             let t = stream.clock.next_t_ns(t_ns);
-            stream.filter.step(t, &stream.input);
-            array_of(py, &stream.filter.last, &stream.shape)?.into_any()
+            stream
+                .filter
+                .step_frame(t, &stream.input, &mut stream.output, &mut stream.flags);
+            array_of(py, &stream.output, &stream.shape)?.into_any()
         };
         let flags = if return_flags {
-            for (c, f) in stream.codes.iter_mut().zip(&stream.filter.last_flags) {
+            for (c, f) in stream.codes.iter_mut().zip(&stream.flags) {
                 *c = f.code();
             }
             Some(array_of(py, &stream.codes, &stream.shape)?.into_any())
@@ -332,7 +187,7 @@ impl PyButterworth {
     /// output).
     #[getter]
     fn stale_timestamps(&self) -> u64 {
-        self.stream.as_ref().map_or(0, |s| s.filter.grid.stale())
+        self.stream.as_ref().map_or(0, |s| s.filter.stale_timestamps())
     }
 
     fn __repr__(&self) -> String {

@@ -49,7 +49,9 @@ pub fn read(py: Python<'_>, path: PathBuf, stream: Option<u32>, channel: &str) -
         .map_err(|e| PyOSError::new_err(e.to_string()))
 }
 
-/// Writes a `Motion` to a file (TRC, C3D, CSV or MCAP raw frames of stream 0, chosen by the extension).
+/// Writes a `Motion` to a file (TRC, C3D, CSV or MCAP, chosen by the extension). MCAP holds raw frames of
+/// stream 0 and, when the motion's provenance says more than its values (a refined motion), refined frames
+/// that `read(path, channel="refined")` gives back with that provenance.
 ///
 /// # Errors
 /// `OSError` with the library's message if the format is unknown or the file cannot be written.

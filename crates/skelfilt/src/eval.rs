@@ -387,6 +387,13 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
          gate_probability = 0.999\nhuber = true\n",
     ),
+    // Adaptive measurement noise: starts at the protocol's 58 mm and learns each coordinate's noise online (the
+    // process noise stays that of 58 mm at 8 Hz, so cleaner data get less smoothing).
+    (
+        "kalman_auto",
+        "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nadaptive_noise = {}\n",
+    ),
     (
         "kalman_ca",
         "[[stage]]\nkind = \"kalman\"\norder = 2\nmeasurement_std = 0.058\nbandwidth_hz = 8\n",
@@ -465,6 +472,11 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
          gate_probability = 0.999\nper_coordinate = true\n",
     ),
     (
+        "fixed_lag20_auto",
+        "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\nadaptive_noise = {}\n",
+    ),
+    (
         "rts_robust_axis",
         "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
          gate_probability = 0.999\nper_coordinate = true\n",
@@ -474,6 +486,27 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
          gate_probability = 0.999\nper_coordinate = true\n\n\
          [[stage]]\nkind = \"bones\"\nlengths = \"median\"\nprojection = \"iterative\"\n",
+    ),
+    // Rigid point pairs found in the data (any recording, bones or not). Online: pairs from the first second
+    // of the filter's output (unconstrained until then; found again at 2, 4 and 8 s from all frames so far),
+    // running-median lengths; look-ahead = the filter's. `rts+rigid`: pairs and lengths over the whole
+    // smoothed recording (offline).
+    (
+        "kalman_robust_axis+rigid",
+        "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
+    ),
+    (
+        "fixed_lag20+rigid",
+        "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
+    ),
+    (
+        "rts+rigid",
+        "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\nlengths = \"median\"\n",
     ),
     // Gap filling for clean data with holes (not a smoother): measured coordinates pass through, missing ones
     // are the one-step prediction of a constant-velocity filter that trusts the measurements (0.1 mm).

@@ -502,3 +502,140 @@ fn layout_constants_match_the_c_declaration() {
     assert!(f.xyz(6).is_nan() && f.confidence(0).is_nan());
     assert!(FrameView::new(FrameKind::Refined, &b).is_err());
 }
+
+/// `motion(frames, rate)` with a second, long gap (point 1, frames 20..50, longer than the preset's 20-frame
+/// limit, so it stays missing) besides the short one it already has.
+fn motion_with_gaps(frames: usize, rate: f64) -> Motion {
+    let mut m = motion(frames, rate);
+    for t in 20..50 {
+        m.frame_mut(t)[3..6].fill(f64::NAN);
+    }
+    let pos = m.positions().to_vec();
+    let plain: Vec<Provenance> = pos
+        .iter()
+        .map(|v| if v.is_nan() { Missing } else { Provenance::Measured })
+        .collect();
+    m.set_provenance(plain).unwrap();
+    m
+}
+
+#[test]
+fn a_refined_motion_keeps_its_provenance_in_the_refined_channel() {
+    let input = motion_with_gaps(90, 120.0);
+    let refined = skelfilt::pipeline::Pipeline::preset("pose2sim")
+        .unwrap()
+        .run_offline(&input)
+        .unwrap()
+        .motion;
+    // The test means something only if the pipeline filtered, filled and left a gap.
+    for flag in [Filtered, Filled, Missing] {
+        assert!(
+            refined.provenance().contains(&flag),
+            "no {flag:?} in the refined motion"
+        );
+    }
+    let bytes = write_mcap_bytes(&refined, NAME).unwrap();
+
+    let streams = read_mcap_streams(&bytes, NAME).unwrap();
+    let keys: Vec<(FrameKind, &str, u32)> = streams
+        .iter()
+        .map(|s| (s.channel, s.topic.as_str(), s.stream_id))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            (FrameKind::Raw, "skelfilt/raw", 0),
+            (FrameKind::Refined, "skelfilt/refined", 0)
+        ]
+    );
+    let options = McapOptions {
+        stream: None,
+        channel: FrameKind::Refined,
+    };
+    let back = read_mcap_bytes(&bytes, NAME, &options).unwrap();
+    assert_eq!(back.provenance(), refined.provenance());
+    assert_eq!(back.timestamps_ns(), refined.timestamps_ns());
+    assert_eq!(
+        (back.names(), back.units(), back.rate()),
+        (refined.names(), Units::Mm, Some(120.0))
+    );
+    for (i, (&a, &b)) in refined.positions().iter().zip(back.positions()).enumerate() {
+        assert!(
+            (a.is_nan() && b.is_nan()) || f32_round(a).to_bits() == b.to_bits(),
+            "coordinate {i}: {a} -> {b}"
+        );
+    }
+    for (&a, &b) in refined
+        .confidence()
+        .unwrap()
+        .iter()
+        .zip(back.confidence().unwrap())
+    {
+        assert!(same(f32_round(a), b));
+    }
+    // The raw channel holds the same coordinates (what `skelfilt replay` publishes), without provenance.
+    let raw = read_mcap_bytes(&bytes, NAME, &McapOptions::default()).unwrap();
+    assert_eq!(raw.positions().len(), back.positions().len());
+    assert!(
+        raw.positions()
+            .iter()
+            .zip(back.positions())
+            .all(|(&a, &b)| same(a, b))
+    );
+    assert!(!raw.provenance().contains(&Filtered));
+
+    // Messages of both channels carry the frame index and the same times; refined frames count daemon_seq.
+    let mut per_channel = [0_u64; 2];
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let msg = msg.unwrap();
+        let kind = FrameKind::from_type_name(&msg.channel.schema.as_ref().unwrap().name).unwrap();
+        let f = FrameView::new(kind, &msg.data).unwrap();
+        let t = &mut per_channel[usize::from(kind == FrameKind::Refined)];
+        assert_eq!(f.seq(), *t);
+        assert_eq!(
+            msg.log_time,
+            u64::try_from(refined.timestamps_ns()[usize::try_from(*t).unwrap()]).unwrap()
+        );
+        if kind == FrameKind::Refined {
+            assert_eq!((f.daemon_seq(), f.processing_ns()), (Some(*t), Some(0)));
+            assert_eq!(
+                f.provenance(4),
+                Some(Missing.code()),
+                "codes past point_count are missing"
+            );
+        }
+        *t += 1;
+    }
+    assert_eq!(per_channel, [90, 90]);
+}
+
+#[test]
+fn a_point_with_mixed_flags_is_stored_with_its_largest_present_flag() {
+    let pos = vec![1.0, 2.0, 3.0, 4.0, f64::NAN, 6.0, f64::NAN, f64::NAN, f64::NAN];
+    let mut m = Motion::from_rate(pos, 1, vec!["a".into(), "b".into(), "c".into()], Units::M, 30.0).unwrap();
+    // a: measured, predicted, measured; b: filled, (NaN flagged rejected), filtered; c: all NaN.
+    m.set_provenance(vec![
+        Provenance::Measured,
+        Predicted,
+        Provenance::Measured,
+        Filled,
+        Provenance::Rejected,
+        Filtered,
+        Missing,
+        Missing,
+        Missing,
+    ])
+    .unwrap();
+    let bytes = write_mcap_bytes(&m, NAME).unwrap();
+    let options = McapOptions {
+        stream: None,
+        channel: FrameKind::Refined,
+    };
+    let back = read_mcap_bytes(&bytes, NAME, &options).unwrap();
+    assert_eq!(
+        back.provenance(),
+        [
+            Predicted, Predicted, Predicted, Filled, Missing, Filled, Missing, Missing, Missing
+        ]
+    );
+}

@@ -17,7 +17,8 @@ pub struct RefineArgs {
     /// The recording to refine (`.trc`, `.c3d`, `.csv`, `.mcap`).
     pub input: PathBuf,
     /// Where to write the result; the extension picks the format (`.trc`, `.c3d`, `.csv`, `.mcap`: raw
-    /// frames of stream 0 that `skelfilt replay` publishes).
+    /// frames of stream 0 that `skelfilt replay` publishes, and refined frames with the provenance that
+    /// `--channel refined` reads back).
     #[arg(short, long)]
     pub output: PathBuf,
     /// MCAP input: the stream id to refine (default: the only stream of the channel).

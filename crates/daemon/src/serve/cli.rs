@@ -166,10 +166,12 @@ impl RecordArgs {
         };
         let summary = record(&config, &options)?;
         println!(
-            "{}: {} raw, {} refined frames",
+            "{}: {} raw, {} refined frames (woken {} times by notifications, {} by the fallback cycle)",
             self.mcap.display(),
             summary.raw,
-            summary.refined
+            summary.refined,
+            summary.wakeups_notified,
+            summary.wakeups_timeout
         );
         Ok(())
     }

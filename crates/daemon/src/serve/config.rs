@@ -58,8 +58,10 @@ pub struct ServeSettings {
     /// after this cycle, so frames of publishers that do not notify are served within one cycle.
     /// Default 1000.
     pub fallback_cycle_us: u64,
-    /// Sleep between polls of the subscribers of `skelfilt record` (which polls), in microseconds.
-    /// Default 50.
+    /// Longest wait of `skelfilt record` for a notification, in microseconds: it wakes on the event services
+    /// named like `services.input` and `services.output` as soon as a publisher or the daemon notifies, and
+    /// at the latest after this cycle, so frames of publishers that do not notify are recorded too (they
+    /// must not fill `input_buffer` within one cycle). Default 50.
     pub poll_interval_us: u64,
     /// Period of the stats report. Default 500 ms.
     pub stats_interval_ms: u64,

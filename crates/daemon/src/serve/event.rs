@@ -15,17 +15,21 @@ use iceoryx2_bb_posix::file_descriptor_set::{FileDescriptorSet, FileDescriptorSe
 
 use super::{ServeError, ipc_err};
 
-/// A [`Listener`] of an event service and a `select(2)` set holding its file descriptor.
+/// The [`Listener`]s of one or more event services and a `select(2)` set holding their file descriptors.
+///
+/// The daemon waits on one (its input's); `skelfilt record` on two (the input's and the output's), so that
+/// it wakes for a raw frame from a notifying publisher and for each burst of refined frames.
 pub struct EventWaiter {
-    // Declared first, dropped first: the set never outlives the descriptor it names.
+    // Declared first, dropped first: the set never outlives the descriptors it names.
     fd_set: FileDescriptorSet,
-    listener: Listener<ipc::Service>,
+    listeners: Vec<Listener<ipc::Service>>,
 }
 
 impl core::fmt::Debug for EventWaiter {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let ids: Vec<_> = self.listeners.iter().map(Listener::id).collect();
         f.debug_struct("EventWaiter")
-            .field("listener", &self.listener.id())
+            .field("listeners", &ids)
             .finish_non_exhaustive()
     }
 }
@@ -36,14 +40,25 @@ impl EventWaiter {
     /// # Errors
     /// [`ServeError::Ipc`] if its file descriptor cannot be added to a `select` set (above `FD_SETSIZE`).
     pub fn new(listener: Listener<ipc::Service>) -> Result<Self, ServeError> {
+        Self::with_listeners(vec![listener])
+    }
+
+    /// Waits on all of `listeners` at once (a notification on any of them ends the wait).
+    ///
+    /// # Errors
+    /// [`ServeError::Ipc`] if a file descriptor cannot be added to a `select` set (above `FD_SETSIZE`).
+    pub fn with_listeners(listeners: Vec<Listener<ipc::Service>>) -> Result<Self, ServeError> {
         let fd_set = FileDescriptorSet::new();
-        let guard = fd_set
-            .add(&listener)
-            .map_err(|e| ipc_err("add the event listener to a select set", &e))?;
-        // The guard would remove the descriptor from the set when dropped; the set and the listener
-        // live and die together in `Self`, so the descriptor stays registered for the set's whole life.
-        core::mem::forget(guard);
-        Ok(Self { fd_set, listener })
+        for listener in &listeners {
+            let guard = fd_set
+                .add(listener)
+                .map_err(|e| ipc_err("add the event listener to a select set", &e))?;
+            // The guard would remove the descriptor from the set when dropped; the set and the listeners
+            // live and die together in `Self`, so each descriptor stays registered for the set's whole
+            // life (moving a listener into `Self` does not change its descriptor).
+            core::mem::forget(guard);
+        }
+        Ok(Self { fd_set, listeners })
     }
 
     /// Opens the event service `name` of `config` and creates a listener on it.
@@ -55,37 +70,59 @@ impl EventWaiter {
         config: &super::DaemonConfig,
         name: &str,
     ) -> Result<Self, ServeError> {
-        let listener = super::open_event_service(node, config, name)?
-            .listener_builder()
-            .create()
-            .map_err(|e| ipc_err(format!("create listener on event service `{name}`"), &e))?;
-        Self::new(listener)
+        Self::open_all(node, config, &[name])
     }
 
-    /// The listener.
-    pub fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+    /// Opens the event services `names` of `config` and creates one listener on each; [`EventWaiter::wait`]
+    /// then wakes on a notification of any of them.
+    ///
+    /// # Errors
+    /// [`ServeError`] if a service or a listener cannot be set up.
+    pub fn open_all(
+        node: &Node<ipc::Service>,
+        config: &super::DaemonConfig,
+        names: &[&str],
+    ) -> Result<Self, ServeError> {
+        let listeners = names
+            .iter()
+            .map(|name| {
+                super::open_event_service(node, config, name)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| ipc_err(format!("create listener on event service `{name}`"), &e))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Self::with_listeners(listeners)
     }
 
-    /// Sleeps until a notification is pending or `timeout` has passed (a zero timeout only looks), then
-    /// consumes every pending notification. Returns how many notifications were consumed: 0 after a
-    /// timeout, or when a signal cut the wait short (the caller checks for SIGINT/SIGTERM with
-    /// `node.wait(Duration::ZERO)`).
+    /// The listeners, in the order given.
+    pub fn listeners(&self) -> &[Listener<ipc::Service>] {
+        &self.listeners
+    }
+
+    /// Sleeps until a notification is pending on any listener or `timeout` has passed (a zero timeout only
+    /// looks), then consumes every pending notification of every listener. Returns how many notifications
+    /// were consumed: 0 after a timeout, or when a signal cut the wait short (the caller checks for
+    /// SIGINT/SIGTERM with `node.wait(Duration::ZERO)`).
     ///
     /// ```text
     /// n = try_wait()            pending already (iceoryx2 skips the datagram when one is unread): no sleep
-    /// select(fd, timeout)       sleep until a notifier's datagram arrives or the timeout
+    /// select(fds, timeout)      sleep until a notifier's datagram arrives or the timeout
     /// n = try_wait()            consume it; also resets a "notified" state whose datagram was
     ///                           consumed by an earlier drain, so no later wake-up is skipped
     /// ```
     ///
     /// # Errors
-    /// [`ServeError::Ipc`] if `select` or the listener fails.
+    /// [`ServeError::Ipc`] if `select` or a listener fails.
     pub fn wait(&self, timeout: Duration) -> Result<u64, ServeError> {
         let drain = || {
-            self.listener
-                .try_wait(|_| {})
-                .map_err(|e| ipc_err("drain the event listener", &e))
+            let mut n = 0;
+            for listener in &self.listeners {
+                n += listener
+                    .try_wait(|_| {})
+                    .map_err(|e| ipc_err("drain the event listener", &e))?;
+            }
+            Ok(n)
         };
         let pending = drain()?;
         if pending > 0 || timeout.is_zero() {

@@ -2,6 +2,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use super::adaptive::{AdaptiveNoise, NoiseEstimate};
 use super::models::{ObservationModel, PositionObservation, TransitionModel, WienerProcess};
 use super::robust::RobustParams;
 use crate::{FrameClock, GapPolicy, GapState, ParamError, PointFilter, PointSample, Provenance, Tick};
@@ -19,6 +20,7 @@ pub struct KalmanParams<const N: usize, T = WienerProcess<N>, O = PositionObserv
     robust: Option<RobustParams>,
     partial: bool,
     pass_through: bool,
+    adaptive: Option<AdaptiveNoise>,
 }
 
 impl<const N: usize> KalmanParams<N> {
@@ -50,6 +52,7 @@ impl<const N: usize> KalmanParams<N> {
             robust: None,
             partial: true,
             pass_through: false,
+            adaptive: None,
         })
     }
 
@@ -153,6 +156,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> KalmanParams
             robust: None,
             partial: true,
             pass_through: false,
+            adaptive: None,
         })
     }
 
@@ -205,6 +209,23 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> KalmanParams
     #[must_use]
     pub fn with_pass_through(self, pass_through: bool) -> Self {
         Self { pass_through, ..self }
+    }
+
+    /// Adapts the measurement noise online, per coordinate, from the innovations (see [`super::adaptive`]):
+    /// the configured `R` is the starting value (and the centre of the default bounds); the process noise
+    /// stays as configured, so the filter's bandwidth follows the learned noise (noisier data, more smoothing),
+    /// or scales with it ([`AdaptiveNoise::with_scaled_process_noise`]), so the gain stays as configured.
+    #[must_use]
+    pub fn with_adaptive_noise(self, adaptive: AdaptiveNoise) -> Self {
+        Self {
+            adaptive: Some(adaptive),
+            ..self
+        }
+    }
+
+    /// The adaptive measurement noise, if enabled.
+    pub const fn adaptive_noise(&self) -> Option<&AdaptiveNoise> {
+        self.adaptive.as_ref()
     }
 
     /// Whether partial measurements are used (see [`KalmanParams::with_partial_measurements`]).
@@ -352,9 +373,10 @@ impl Outcome {
 /// held: its derivatives are set to zero (no extrapolation) and it stays flagged predicted.
 ///
 /// **Initialisation.** The first complete measurement (and the first after a long gap or a lock-out
-/// re-initialisation) sets the position, zero higher derivatives and `P = diag(initial_variance)`; its output
-/// is the measurement, flagged [`Provenance::Measured`]. Later updates are flagged [`Provenance::Filtered`]
-/// (or [`Provenance::Measured`] with pass-through).
+/// re-initialisation) sets the position, zero higher derivatives and `P = diag(initial_variance)` (the
+/// configured one also with adaptive noise: scaling it with the learned noise was measured slightly worse);
+/// its output is the measurement, flagged [`Provenance::Measured`]. Later updates are flagged
+/// [`Provenance::Filtered`] (or [`Provenance::Measured`] with pass-through).
 ///
 /// **Flags.** [`Kalman::axis_flags`] gives one flag per coordinate; the point's flag
 /// ([`PointSample::flag`]) is the least trustworthy of them (rejected, then predicted, then filtered, then
@@ -366,6 +388,8 @@ pub struct Kalman<const N: usize, T = WienerProcess<N>, O = PositionObservation>
     params: KalmanParams<N, T, O>,
     h: SMatrix<f64, 1, N>,
     r: f64,
+    // The adaptive estimate of the three measurement variances, if enabled.
+    noise: Option<NoiseEstimate>,
     x: [SVector<f64, N>; 3],
     p: [SMatrix<f64, N, N>; 3],
     // The three covariance blocks are equal (then only the first is computed).
@@ -413,6 +437,9 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         Self {
             h: params.observation.observation(),
             r: params.observation.measurement_noise(),
+            noise: params
+                .adaptive
+                .map(|a| NoiseEstimate::new(a, params.observation.measurement_noise())),
             params,
             x: [SVector::zeros(); 3],
             p: [SMatrix::zeros(); 3],
@@ -506,6 +533,12 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         }
     }
 
+    /// The measurement variance of each coordinate at confidence 1 in use for the next step: the adaptive
+    /// estimate (see [`KalmanParams::with_adaptive_noise`]), or the configured `R` for all three.
+    pub fn measurement_variances(&self) -> [f64; 3] {
+        self.noise.as_ref().map_or([self.r; 3], NoiseEstimate::variances)
+    }
+
     /// The last output.
     pub const fn last_output(&self) -> PointSample {
         self.last
@@ -564,9 +597,20 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         for x in &mut self.x {
             *x = self.f * *x;
         }
+        let scales = self.noise.as_ref().and_then(|n| n.process_noise_scales(self.r));
+        if let Some(k) = scales
+            && (k[0].to_bits() != k[1].to_bits() || k[0].to_bits() != k[2].to_bits())
+        {
+            // The axes' process noises differ: so will their covariances (they are equal until now).
+            self.shared = false;
+        }
         let blocks = if self.shared { 1 } else { 3 };
         for a in 0..blocks {
-            let p = self.f * self.p[a] * self.f.transpose() + self.q;
+            let q = match scales {
+                Some(k) => self.q * k[a],
+                None => self.q,
+            };
+            let p = self.f * self.p[a] * self.f.transpose() + q;
             self.p[a] = (p + p.transpose()) * 0.5;
         }
         if self.shared {
@@ -634,12 +678,13 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
             return self.emit_missing();
         }
         self.gap.measured();
-        let r = self.r / confidence;
+        let r = self.measurement_variances().map(|v| v / confidence);
         let pred = self.position();
         let mut nu = [0.0; 3];
-        let mut s = [(self.h * self.p[0] * self.h.transpose())[0] + r; 3];
+        let hph = (self.h * self.p[0] * self.h.transpose())[0];
+        let mut s = [hph + r[0], hph + r[1], hph + r[2]];
         if !self.shared {
-            for (s, p) in s.iter_mut().zip(&self.p).skip(1) {
+            for ((s, p), r) in s.iter_mut().zip(&self.p).zip(r).skip(1) {
                 *s = (self.h * p * self.h.transpose())[0] + r;
             }
         }
@@ -654,7 +699,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         self.innovation = (s, seen, d2);
         let mut use_axis = seen;
         let mut rejected = [false; 3];
-        let mut r_eff = [r; 3];
+        let mut r_eff = r;
         if let Some(robust) = self.params.robust {
             let point_gate = robust.gate_threshold_dof(m as usize);
             // Per-coordinate mode: a point that fails its gate is blamed on the coordinates that fail theirs.
@@ -720,7 +765,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
                 {
                     let d = libm::sqrt(d2);
                     if d > k {
-                        r_eff = [r * d / k; 3];
+                        r_eff = r.map(|r| r * d / k);
                     }
                 }
             }
@@ -732,9 +777,16 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
                     if use_axis[a] {
                         let d = libm::fabs(nu[a]) / libm::sqrt(s[a]);
                         if d > k {
-                            r_eff[a] = r * d / k;
+                            r_eff[a] = r[a] * d / k;
                         }
                     }
+                }
+            }
+        }
+        if let Some(noise) = &mut self.noise {
+            for a in 0..3 {
+                if seen[a] {
+                    noise.observe(a, nu[a], s[a], confidence, use_axis[a]);
                 }
             }
         }
@@ -816,6 +868,9 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> PointFilter 
         self.axis_rejections = [0; 3];
         self.last = PointSample::MISSING;
         self.axis_flags = [Provenance::Missing; 3];
+        if let Some(noise) = &mut self.noise {
+            noise.reset();
+        }
     }
 
     fn stale_timestamps(&self) -> u64 {

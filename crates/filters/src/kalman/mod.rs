@@ -10,6 +10,8 @@
 //! * [`KalmanParams`] validates the parameters once; [`KalmanParams::from_noise`] picks `q` from the measurement
 //!   noise and the motion bandwidth, [`tune`] fits `q` (and `r`) to a recording.
 //! * [`RobustParams`]: chi-square innovation gate, Huber update, lock-out guard (module [`robust`]).
+//! * [`AdaptiveNoise`]: online, innovation-based estimate of the measurement noise per coordinate, with
+//!   forgetting, outlier gate and bounds (module [`adaptive`]).
 //! * [`rts_smooth`] (offline, `alloc`) and [`FixedLag`] (online, look-ahead `L` frames): RTS smoothing
 //!   (module [`rts`]).
 //! * [`KalmanDe`] (`alloc`): a bank of filters whose outputs are corrected towards bone lengths by
@@ -17,6 +19,7 @@
 //!
 //! Nothing allocates after construction; state lives in `nalgebra` `SMatrix<f64, N, N>` on the stack.
 
+pub mod adaptive;
 #[cfg(feature = "alloc")]
 mod de;
 pub mod ekf;
@@ -29,6 +32,7 @@ pub mod tobit;
 mod tune;
 pub mod ukf;
 
+pub use adaptive::AdaptiveNoise;
 #[cfg(feature = "alloc")]
 pub use de::{DeParams, KalmanDe};
 pub use ekf::{

@@ -19,7 +19,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from typing import Any, Dict, Literal, Optional, Sequence, Tuple, Union, overload
+from typing import Any, Dict, Literal, Mapping, Optional, Sequence, Tuple, Union, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +53,7 @@ Array = npt.NDArray[np.float64]
 Flags = npt.NDArray[np.uint8]
 Result = Union[Array, Tuple[Array, Flags]]
 Timestamps = Optional[Union[Sequence[int], npt.NDArray[np.int64]]]
+AdaptiveNoise = Union[bool, Mapping[str, float]]
 
 
 def _toml_value(key: str, value: Any) -> str:
@@ -69,7 +70,10 @@ def _toml_value(key: str, value: Any) -> str:
         return repr(v)
     if isinstance(value, str):
         return json.dumps(value)
-    raise TypeError(f"{key}: expected a number, bool or string, got {type(value).__name__}")
+    if isinstance(value, Mapping):
+        items = ", ".join(f"{k} = {_toml_value(f'{key}.{k}', v)}" for k, v in value.items() if v is not None)
+        return "{ " + items + " }" if items else "{}"
+    raise TypeError(f"{key}: expected a number, bool, string or mapping, got {type(value).__name__}")
 
 
 def stage_toml(kind: str, **params: Any) -> str:
@@ -296,7 +300,14 @@ def _kalman_params(
     huber: bool,
     max_rejections: int,
     max_gap: Optional[int],
+    adaptive_noise: AdaptiveNoise = False,
 ) -> Dict[str, Any]:
+    if adaptive_noise is True:
+        adaptive: Optional[Mapping[str, float]] = {}
+    elif adaptive_noise is False:
+        adaptive = None
+    else:
+        adaptive = {k: float(v) if k != "warmup" else int(v) for k, v in adaptive_noise.items()}
     return {
         "order": order,
         "measurement_std": float(measurement_std),
@@ -306,6 +317,7 @@ def _kalman_params(
         "huber": huber,
         "max_rejections": max_rejections,
         "max_gap": max_gap,
+        "adaptive_noise": adaptive,
     }
 
 
@@ -322,6 +334,7 @@ def kalman(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: Literal[False] = False,
@@ -339,6 +352,7 @@ def kalman(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: Literal[True],
@@ -356,6 +370,7 @@ def kalman(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: bool,
@@ -372,15 +387,26 @@ def kalman(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: bool = False,
 ) -> Result:
     """Causal Kalman filter per point: order 0 (random walk), 1 (constant velocity) or 2 (constant
     acceleration), continuous white-noise model of spectral density ``process_noise`` (m^2 / s^(2 order + 1)),
-    or chosen from ``measurement_std`` (m) and ``bandwidth_hz``. ``gate_probability`` adds a chi-square gate."""
+    or chosen from ``measurement_std`` (m) and ``bandwidth_hz``. ``gate_probability`` adds a chi-square gate.
+    ``adaptive_noise=True`` (or a mapping of ``forgetting``, ``warmup``, ``min_std``, ``max_std``) learns each
+    coordinate's measurement noise online, starting at ``measurement_std`` (docs/pipeline.md)."""
     params = _kalman_params(
-        order, measurement_std, bandwidth_hz, process_noise, gate_probability, huber, max_rejections, max_gap
+        order,
+        measurement_std,
+        bandwidth_hz,
+        process_noise,
+        gate_probability,
+        huber,
+        max_rejections,
+        max_gap,
+        adaptive_noise,
     )
     return _run(x, "kalman", params, fs=float(fs), timestamps=timestamps, units=units, return_flags=return_flags)
 
@@ -398,6 +424,7 @@ def rts_smooth(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: Literal[False] = False,
@@ -415,6 +442,7 @@ def rts_smooth(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: Literal[True],
@@ -432,6 +460,7 @@ def rts_smooth(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: bool,
@@ -448,13 +477,22 @@ def rts_smooth(
     huber: bool = True,
     max_rejections: int = 5,
     max_gap: Optional[int] = None,
+    adaptive_noise: AdaptiveNoise = False,
     timestamps: Timestamps = None,
     units: str = "m",
     return_flags: bool = False,
 ) -> Result:
     """Rauch-Tung-Striebel smoother: the Kalman filter of :func:`kalman` forward, then backward (offline)."""
     params = _kalman_params(
-        order, measurement_std, bandwidth_hz, process_noise, gate_probability, huber, max_rejections, max_gap
+        order,
+        measurement_std,
+        bandwidth_hz,
+        process_noise,
+        gate_probability,
+        huber,
+        max_rejections,
+        max_gap,
+        adaptive_noise,
     )
     return _run(x, "rts", params, fs=float(fs), timestamps=timestamps, units=units, return_flags=return_flags)
 
@@ -825,7 +863,7 @@ def svt_complete(
     return_flags: bool = False,
 ) -> Result:
     """Singular value thresholding matrix completion (Cai, Candes & Shen 2010) of the whole recording, the
-    ``T x D`` matrix of channels; ``tau`` in metres (default ``5 sqrt(m n)`` in the data's units).
+    ``T x D`` matrix of channels; ``tau`` in metres (default: the Frobenius norm of the observed entries).
 
     With ``window=W`` it is the causal streaming operator instead: SVT over the last ``W`` frames (optionally
     delay-embedded ``hankel_depth`` deep), warm-started frame to frame, outputting the frame ``lag`` frames old;
@@ -1106,9 +1144,18 @@ class Kalman(_Online):
         huber: bool = True,
         max_rejections: int = 5,
         max_gap: Optional[int] = None,
+        adaptive_noise: AdaptiveNoise = False,
         units: str = "m",
     ) -> None:
         params = _kalman_params(
-            order, measurement_std, bandwidth_hz, process_noise, gate_probability, huber, max_rejections, max_gap
+            order,
+            measurement_std,
+            bandwidth_hz,
+            process_noise,
+            gate_probability,
+            huber,
+            max_rejections,
+            max_gap,
+            adaptive_noise,
         )
         super().__init__("kalman", params, fs, units)

@@ -20,24 +20,41 @@
 //! that does not increase within a stream, an infinite coordinate, an unknown provenance code.
 //!
 //! # What is written
-//! [`write_mcap_bytes`] writes one channel `skelfilt/raw` (schema `SkelfiltRawFrameV1`, encoding
-//! `skelfilt-c-struct`, messages `skelfilt-wire-v1`, zstd chunks, as `skelfilt record` does), stream 0, one
-//! message per frame: `seq` the frame index, `t_ns` the motion's timestamp, `log_time` the time since the first
-//! frame (so `skelfilt replay` paces it), coordinates as `f32`. The channel metadata carries `point_names`,
+//! [`write_mcap_bytes`] writes the layout of `skelfilt record` (schemas named after the wire types, encoding
+//! `skelfilt-c-struct`, messages `skelfilt-wire-v1`, zstd chunks), stream 0, one message per frame and
+//! channel: `seq` the frame index, `t_ns` the motion's timestamp, `log_time` the time since the first frame
+//! (so `skelfilt replay` paces it), coordinates as `f32`.
+//! - Channel `skelfilt/raw` (`SkelfiltRawFrameV1`): always; what `skelfilt replay` publishes and what a read
+//!   with the default options returns.
+//! - Channel `skelfilt/refined` (`SkelfiltRefinedFrameV1`, `daemon_seq` the frame index, `processing_ns` 0):
+//!   when the motion's provenance says more than its values do, that is when some flag is not
+//!   [`Provenance::Measured`] for a present coordinate or [`Provenance::Missing`] for a `NaN` one (the output
+//!   of a pipeline). A motion whose flags are exactly those (any file read from TRC, C3D or CSV) gets the raw
+//!   channel only, which reads back with the same flags.
+//!
+//! Both channels carry the same coordinates and confidences. Each channel's metadata holds `point_names`,
 //! `units` and, when the motion has a nominal rate, `rate_hz`, so that reading the file back gives the same
-//! motion up to `f32` rounding. Provenance is not written (a raw frame has none).
+//! motion up to `f32` rounding, and reading the refined channel gives the same provenance whenever the present
+//! coordinates of each point share one flag and its `NaN` coordinates are [`Provenance::Missing`]. A refined
+//! frame stores one code per point, so otherwise the point's code is the largest code over its present
+//! coordinates (a point mixing `measured` and `predicted` axes reads back `predicted` on all of them), and
+//! [`Provenance::Missing`] when none is present. (The daemon's own refined frames take the largest code over
+//! all three coordinates, so a point with any missing coordinate is `missing` there.)
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use super::IoError;
 use super::wire::{
-    FrameKind, FrameView, MAX_POINTS, MESSAGE_ENCODING, RAW_TYPE_NAME, RawHeader, SCHEMA_ENCODING, encode_raw,
+    FrameKind, FrameView, MAX_COORDS, MAX_POINTS, MESSAGE_ENCODING, RAW_TYPE_NAME, REFINED_TYPE_NAME,
+    RawHeader, SCHEMA_ENCODING, encode_raw,
 };
 use crate::{Motion, Provenance, Units};
 
 /// Default topic of the raw channel that [`write_mcap_bytes`] writes (the daemon's default service name).
 pub const RAW_TOPIC: &str = "skelfilt/raw";
+/// Topic of the refined channel that [`write_mcap_bytes`] writes (the daemon's default output service name).
+const REFINED_TOPIC: &str = "skelfilt/refined";
 /// Channel metadata key: the point names, one per line.
 pub const META_POINT_NAMES: &str = "point_names";
 /// Channel metadata key: the coordinate units (`m` or `mm`).
@@ -453,8 +470,106 @@ pub fn read_mcap_with(path: impl AsRef<Path>, options: &McapOptions) -> Result<M
     read_mcap_bytes(&bytes, path, options)
 }
 
-/// The bytes of an MCAP recording of `motion` as raw frames of stream 0 (see the module documentation);
-/// `name` is used in errors.
+/// `true` if some flag of `motion` is not the one its value implies (measured if present, missing if `NaN`):
+/// the motion carries provenance that raw frames cannot hold.
+fn has_refined_provenance(motion: &Motion) -> bool {
+    motion.positions().iter().zip(motion.provenance()).any(|(v, &f)| {
+        f != if v.is_nan() {
+            Provenance::Missing
+        } else {
+            Provenance::Measured
+        }
+    })
+}
+
+/// The code a refined frame stores for one point: the largest code over its present coordinates, or
+/// [`Provenance::Missing`] if all three are `NaN` (see the module documentation).
+fn point_code(xyz: &[f64], flags: &[Provenance]) -> u8 {
+    xyz.iter()
+        .zip(flags)
+        .filter(|(v, _)| !v.is_nan())
+        .map(|(_, f)| f.code())
+        .max()
+        .unwrap_or(Provenance::Missing.code())
+}
+
+/// Writes one `SkelfiltRefinedFrameV1` into `out` (cleared first): the raw header, `processing_ns` 0,
+/// `daemon_seq`, then `xyz`, `confidence` and `provenance` padded to full length (`NaN`, `NaN`, missing).
+fn encode_refined(
+    out: &mut Vec<u8>,
+    header: &RawHeader,
+    daemon_seq: u64,
+    xyz: &[f32],
+    confidence: &[f32],
+    provenance: &[u8],
+) {
+    use super::wire::refined;
+    fn put(out: &mut [u8], offset: usize, bytes: &[u8]) {
+        out[offset..offset + bytes.len()].copy_from_slice(bytes);
+    }
+    out.clear();
+    out.resize(refined::SIZE, 0);
+    put(out, refined::STREAM_ID, &header.stream_id.to_le_bytes());
+    put(out, refined::POINT_COUNT, &header.point_count.to_le_bytes());
+    put(out, refined::SEQ, &header.seq.to_le_bytes());
+    put(out, refined::T_NS, &header.t_ns.to_le_bytes());
+    put(out, refined::PROCESSING_NS, &0_u64.to_le_bytes());
+    put(out, refined::DAEMON_SEQ, &daemon_seq.to_le_bytes());
+    for i in 0..MAX_COORDS {
+        let v = xyz.get(i).copied().unwrap_or(f32::NAN);
+        put(out, refined::XYZ + 4 * i, &v.to_le_bytes());
+    }
+    for j in 0..MAX_POINTS {
+        let c = confidence.get(j).copied().unwrap_or(f32::NAN);
+        put(out, refined::CONFIDENCE + 4 * j, &c.to_le_bytes());
+        out[refined::PROVENANCE + j] = provenance.get(j).copied().unwrap_or(Provenance::Missing.code());
+    }
+}
+
+/// The metadata of a channel of `type_name` holding `motion` (see the module documentation).
+fn channel_metadata(motion: &Motion, type_name: &str) -> BTreeMap<String, String> {
+    let mut meta = BTreeMap::from([
+        ("type_name".to_owned(), type_name.to_owned()),
+        ("layout".to_owned(), "docs/wire.md".to_owned()),
+        (META_POINT_NAMES.to_owned(), motion.names().join("\n")),
+        (META_UNITS.to_owned(), motion.units().symbol().to_owned()),
+    ]);
+    if let Some(rate) = motion.rate() {
+        meta.insert(META_RATE_HZ.to_owned(), rate.to_string());
+    }
+    meta
+}
+
+/// Frame `t` of `motion` as the wire's `f32` coordinates and confidences (cleared first); the reason if a
+/// coordinate is infinite or does not fit `f32`.
+fn frame_f32(motion: &Motion, t: usize, xyz: &mut Vec<f32>, confidence: &mut Vec<f32>) -> Result<(), String> {
+    let points = motion.points();
+    xyz.clear();
+    for (i, &v) in motion.frame(t).iter().enumerate() {
+        if !v.is_nan() && v.abs() > f64::from(f32::MAX) {
+            return Err(format!(
+                "frame {t} point {} axis {}: {v} is not a finite f32",
+                i / 3,
+                i % 3
+            ));
+        }
+        #[expect(
+            clippy::cast_possible_truncation,
+            reason = "the wire stores f32; range checked above"
+        )]
+        xyz.push(v as f32);
+    }
+    confidence.clear();
+    if let Some(c) = motion.confidence() {
+        #[expect(clippy::cast_possible_truncation, reason = "the wire stores f32 confidences")]
+        confidence.extend(c[t * points..(t + 1) * points].iter().map(|&c| c as f32));
+    }
+    Ok(())
+}
+
+/// The bytes of an MCAP recording of `motion`: raw frames of stream 0 and, when its provenance says more
+/// than its values, refined frames with that provenance (see the module documentation); `name` is used in
+/// errors.
 ///
 /// # Errors
 /// [`IoError::Unwritable`] if the motion has no points or more than 128, a point name holds a line break,
@@ -481,68 +596,73 @@ pub fn write_mcap_bytes(motion: &Motion, name: impl AsRef<Path>) -> Result<Vec<u
         .library(concat!("skelfilt ", env!("CARGO_PKG_VERSION")))
         .create(std::io::Cursor::new(Vec::new()))
         .map_err(mcap_err)?;
-    let schema = writer
+    let meta = |type_name: &str| channel_metadata(motion, type_name);
+    let raw_schema = writer
         .add_schema(RAW_TYPE_NAME, SCHEMA_ENCODING, super::wire::C_HEADER.as_bytes())
         .map_err(mcap_err)?;
-    let mut meta = BTreeMap::from([
-        ("type_name".to_owned(), RAW_TYPE_NAME.to_owned()),
-        ("layout".to_owned(), "docs/wire.md".to_owned()),
-        (META_POINT_NAMES.to_owned(), motion.names().join("\n")),
-        (META_UNITS.to_owned(), motion.units().symbol().to_owned()),
-    ]);
-    if let Some(rate) = motion.rate() {
-        meta.insert(META_RATE_HZ.to_owned(), rate.to_string());
-    }
-    let channel = writer
-        .add_channel(schema, RAW_TOPIC, MESSAGE_ENCODING, &meta)
+    let raw_channel = writer
+        .add_channel(raw_schema, RAW_TOPIC, MESSAGE_ENCODING, &meta(RAW_TYPE_NAME))
         .map_err(mcap_err)?;
+    let refined_channel = if has_refined_provenance(motion) {
+        let schema = writer
+            .add_schema(
+                REFINED_TYPE_NAME,
+                SCHEMA_ENCODING,
+                super::wire::C_HEADER.as_bytes(),
+            )
+            .map_err(mcap_err)?;
+        Some(
+            writer
+                .add_channel(schema, REFINED_TOPIC, MESSAGE_ENCODING, &meta(REFINED_TYPE_NAME))
+                .map_err(mcap_err)?,
+        )
+    } else {
+        None
+    };
     let point_count = u32::try_from(points).unwrap_or(u32::MAX);
     let t0 = motion.timestamps_ns().first().copied().unwrap_or(0);
     let mut xyz = Vec::with_capacity(3 * points);
     let mut confidence = Vec::with_capacity(points);
-    let mut buf = Vec::with_capacity(super::wire::raw::SIZE);
+    let mut codes = Vec::with_capacity(points);
+    let mut buf = Vec::with_capacity(super::wire::refined::SIZE);
     for t in 0..motion.frames() {
-        xyz.clear();
-        for (i, &v) in motion.frame(t).iter().enumerate() {
-            if !v.is_nan() && v.abs() > f64::from(f32::MAX) {
-                return Err(unwritable(format!(
-                    "frame {t} point {} axis {}: {v} is not a finite f32",
-                    i / 3,
-                    i % 3
-                )));
-            }
-            #[expect(
-                clippy::cast_possible_truncation,
-                reason = "the wire stores f32; range checked above"
-            )]
-            xyz.push(v as f32);
-        }
-        confidence.clear();
-        if let Some(c) = motion.confidence() {
-            #[expect(clippy::cast_possible_truncation, reason = "the wire stores f32 confidences")]
-            confidence.extend(c[t * points..(t + 1) * points].iter().map(|&c| c as f32));
-        }
+        frame_f32(motion, t, &mut xyz, &mut confidence).map_err(unwritable)?;
         let t_ns = motion.timestamps_ns()[t];
-        buf.clear();
         let header = RawHeader {
             stream_id: 0,
             point_count,
             seq: t as u64,
             t_ns,
         };
-        encode_raw(&mut buf, &header, &xyz, &confidence);
         #[expect(
             clippy::cast_possible_truncation,
             reason = "MCAP sequence is 32 bits, as in `skelfilt record`"
         )]
         let sequence = t as u32;
-        let message = ::mcap::records::MessageHeader {
-            channel_id: channel,
+        let mut message = ::mcap::records::MessageHeader {
+            channel_id: raw_channel,
             sequence,
             log_time: t_ns.abs_diff(t0),
             publish_time: u64::try_from(t_ns).unwrap_or(0),
         };
+        buf.clear();
+        encode_raw(&mut buf, &header, &xyz, &confidence);
         writer.write_to_known_channel(&message, &buf).map_err(mcap_err)?;
+        if let Some(channel) = refined_channel {
+            let w = 3 * points;
+            let flags = &motion.provenance()[t * w..(t + 1) * w];
+            codes.clear();
+            codes.extend(
+                motion
+                    .frame(t)
+                    .chunks_exact(3)
+                    .zip(flags.chunks_exact(3))
+                    .map(|(p, f)| point_code(p, f)),
+            );
+            encode_refined(&mut buf, &header, t as u64, &xyz, &confidence, &codes);
+            message.channel_id = channel;
+            writer.write_to_known_channel(&message, &buf).map_err(mcap_err)?;
+        }
     }
     writer.finish().map_err(mcap_err)?;
     Ok(writer.into_inner().into_inner())

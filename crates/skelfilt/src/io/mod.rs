@@ -49,7 +49,8 @@ pub enum Format {
     C3d,
     /// Comma-separated `Name:X,Name:Y,Name:Z` columns (`.csv`): read and write.
     Csv,
-    /// MCAP recording of the daemon's frames (`.mcap`, feature `mcap`): read one stream, write raw frames.
+    /// MCAP recording of the daemon's frames (`.mcap`, feature `mcap`): read one stream; write raw frames and,
+    /// for a refined motion, the refined channel with its provenance.
     Mcap,
 }
 

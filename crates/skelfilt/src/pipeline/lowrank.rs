@@ -87,7 +87,8 @@ impl WindowOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SvtConfig {
-    /// Singular value threshold, metres; default `5 sqrt(m n)` in the data's units (the paper's).
+    /// Singular value threshold, metres; default `||P_Omega(M)||_F`, the Frobenius norm of the observed entries
+    /// (scale-free; see [`skelfilt_lowrank::SvtParams`]).
     pub tau: Option<f64>,
     /// Threshold as a fraction of the observed data's Frobenius norm (instead of `tau`).
     pub tau_relative: Option<f64>,

@@ -9,8 +9,10 @@ use crate::Motion;
 /// How a stage's flag combines with the flag its input already carried.
 ///
 /// A stage that only smooths (its flag is `measured` or `filtered`) keeps a made-up origin of its input
-/// (`filled`, `predicted`, `rejected`): smoothing a filled value does not make it measured. A stage that makes
-/// a value up or loses it sets its own flag.
+/// (`filled`, `predicted`, `rejected`): smoothing a filled value does not make it measured. A stage that passes
+/// its input through (`measured`: a pass-through Kalman, a bone projection that leaves a point alone) keeps the
+/// input's flag: passing a filtered value on does not make it measured. A stage that makes a value up or loses
+/// it sets its own flag.
 ///
 /// ```text
 /// stage flag          input flag                    result
@@ -18,14 +20,16 @@ use crate::Motion;
 /// filled | predicted  any                           stage flag
 ///   | rejected
 /// measured | filtered filled | predicted | rejected input flag
-/// measured | filtered measured | filtered | missing stage flag
+/// measured            filtered                      filtered
+/// measured | filtered measured | missing            stage flag
+/// filtered            filtered                      filtered
 /// ```
 #[inline]
 pub fn combine(input: Provenance, stage: Provenance) -> Provenance {
     match stage {
         Provenance::Measured | Provenance::Filtered => match input {
-            Provenance::Filled | Provenance::Predicted | Provenance::Rejected => input,
-            Provenance::Measured | Provenance::Filtered | Provenance::Missing => stage,
+            Provenance::Filled | Provenance::Predicted | Provenance::Rejected | Provenance::Filtered => input,
+            Provenance::Measured | Provenance::Missing => stage,
         },
         Provenance::Filled | Provenance::Predicted | Provenance::Rejected | Provenance::Missing => stage,
     }
@@ -190,6 +194,8 @@ mod tests {
         assert_eq!(combine(P::Filled, P::Filtered), P::Filled);
         assert_eq!(combine(P::Predicted, P::Measured), P::Predicted);
         assert_eq!(combine(P::Measured, P::Filtered), P::Filtered);
+        assert_eq!(combine(P::Filtered, P::Measured), P::Filtered);
+        assert_eq!(combine(P::Measured, P::Measured), P::Measured);
         assert_eq!(combine(P::Missing, P::Filled), P::Filled);
         assert_eq!(combine(P::Filled, P::Missing), P::Missing);
         assert_eq!(combine(P::Filtered, P::Rejected), P::Rejected);

@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::kalman::{
-    DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, rts_smooth,
+    AdaptiveNoise, DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, rts_smooth,
 };
 use skelfilt_filters::{
     ButterworthParams, ButterworthSos, DistanceMode, Ema, EmaParams, GapPolicy, Hampel, HampelParams, Holt,
@@ -28,7 +28,10 @@ use super::lowrank::{
 use super::runtime::{Built, CausalStage, OfflineStage, PointStage, ScalarStage, StageCounters, combine};
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 use crate::Motion;
-use crate::ops::bones::{BoneError, LengthSource, Projection, constrain_motion};
+use crate::ops::bones::{
+    BoneError, LengthSource, OnlineRigid, PairConstraint, Projection, RigidPairOptions, constrain_motion,
+    constrain_motion_pairs, constrain_motion_rigid,
+};
 use crate::ops::gapfill::{EdgeFill, FillMethod, GapFillOptions, MaxGap, SplineSupport, fill_gaps};
 use crate::ops::gaussian::{GaussianParams, GaussianSmoother, Sigma};
 use crate::ops::savgol::{SavgolError, SavgolFilter};
@@ -68,7 +71,8 @@ pub enum StageConfig {
     Rts(KalmanConfig),
     /// Fixed-lag RTS smoother: online, each output `lag` frames behind its input.
     FixedLag(FixedLagConfig),
-    /// Projection of every frame onto the motion's bone lengths (offline: needs the motion's bones).
+    /// Projection of every frame onto bone lengths: the motion's bones (offline), rigid pairs found in the data,
+    /// or given pairs (online with running-median lengths).
     Bones(BonesConfig),
     /// Bootstrap particle filter per point, constant-velocity model, heavy-tailed likelihood (causal).
     Particle(ParticleConfig),
@@ -210,7 +214,8 @@ impl StageConfig {
             Self::Savgol(SavgolConfig { centred: true, .. }) => Some(
                 "the centred window needs samples after each output; set `centred = false` for the causal smoother",
             ),
-            Self::Bones(_) | Self::KalmanDe(_) => Some(
+            Self::Bones(c) => c.offline_reason(),
+            Self::KalmanDe(_) => Some(
                 "bone-length constraints need the recording's bones, which a stream layout does not carry",
             ),
             Self::Gaussian(_) => Some("the Gaussian window is centred: it needs samples after each output"),
@@ -575,19 +580,18 @@ pub struct FillConfig {
     pub neighbours: Option<usize>,
 }
 
-/// Parameters of the Kalman filter (`kind = "kalman"`) and the RTS smoother (`kind = "rts"`).
+/// The Kalman filter keys shared by the `kalman`, `rts`, `fixed_lag` and `kalman_de` stages, flattened into
+/// each stage's table (`order = 1`, `measurement_std = 0.05` next to the stage's own keys). The containing
+/// config rejects unknown keys by name.
 ///
 /// The process noise is chosen from the measurement noise and the motion bandwidth (the steady-state filter is
 /// then an `order + 1` pole Butterworth-like low-pass at `bandwidth_hz`), or given directly as
 /// `process_noise` (spectral density in m^2 / s^(2 order + 1)). A `gate_probability` adds a chi-square
-/// innovation gate (outliers flagged `rejected`) and a Huber update.
+/// innovation gate (outliers flagged `rejected`) and a Huber update. `adaptive_noise` learns the measurement
+/// noise per coordinate online; `measurement_std` is then its starting value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-#[expect(
-    clippy::struct_excessive_bools,
-    reason = "independent on/off keys of a TOML config, not states"
-)]
-pub struct KalmanConfig {
+#[serde(default)]
+pub struct KalmanKeys {
     /// 0 (position random walk), 1 (constant velocity, default) or 2 (constant acceleration).
     pub order: usize,
     /// Measurement noise standard deviation, metres (0.01).
@@ -610,12 +614,12 @@ pub struct KalmanConfig {
     /// Update with the measured coordinates of a partly missing point (default `true`); `false` treats the
     /// point as missing.
     pub partial: bool,
-    /// Output measured, accepted coordinates as they are (flagged `measured`) and the filter only where a
-    /// coordinate is missing or rejected: gap filling without smoothing (default `false`; `kalman` only).
-    pub pass_through: bool,
+    /// Learn the measurement noise of each coordinate online (`adaptive_noise = {}` for the defaults); absent:
+    /// the noise is `measurement_std` throughout.
+    pub adaptive_noise: Option<AdaptiveNoiseConfig>,
 }
 
-impl Default for KalmanConfig {
+impl Default for KalmanKeys {
     fn default() -> Self {
         Self {
             order: 1,
@@ -628,12 +632,55 @@ impl Default for KalmanConfig {
             max_gap: None,
             per_coordinate: false,
             partial: true,
-            pass_through: false,
+            adaptive_noise: None,
         }
     }
 }
 
-/// Parameters of the fixed-lag smoother (`kind = "fixed_lag"`): the Kalman filter's keys plus `lag`.
+/// The `adaptive_noise` table of the Kalman stages (see [`skelfilt_filters::kalman::adaptive`]): an
+/// innovation-based estimate of each coordinate's measurement noise with forgetting (Akhlaghi, Zhou & Huang
+/// 2017), starting at `measurement_std`. With `bandwidth_hz`, the process noise scales with the learned noise, so
+/// the filter keeps its bandwidth and the learned noise sets the scale of the gate, the Huber weights and the
+/// covariances; a given `process_noise` stays fixed, and the bandwidth then follows the learned noise (noisier
+/// data, more smoothing).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptiveNoiseConfig {
+    /// Forgetting factor in `[0.5, 1)`: an effective memory of `1 / (1 - forgetting)` samples (0.995).
+    pub forgetting: f64,
+    /// Weight of `measurement_std` at the start, in samples (20).
+    pub warmup: u32,
+    /// Smallest standard deviation the estimate may reach, metres (default `measurement_std / 100`).
+    pub min_std: Option<f64>,
+    /// Largest standard deviation the estimate may reach, metres (default `100 measurement_std`).
+    pub max_std: Option<f64>,
+}
+
+impl Default for AdaptiveNoiseConfig {
+    fn default() -> Self {
+        Self {
+            forgetting: AdaptiveNoise::DEFAULT_FORGETTING,
+            warmup: AdaptiveNoise::DEFAULT_WARMUP,
+            min_std: None,
+            max_std: None,
+        }
+    }
+}
+
+/// Parameters of the Kalman filter (`kind = "kalman"`) and the RTS smoother (`kind = "rts"`): the
+/// [`KalmanKeys`] plus `pass_through`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct KalmanConfig {
+    /// The filter (keys `order`, `measurement_std`, ... flattened into this table).
+    #[serde(flatten)]
+    pub filter: KalmanKeys,
+    /// Output measured, accepted coordinates as they are (flagged `measured`) and the filter only where a
+    /// coordinate is missing or rejected: gap filling without smoothing (default `false`; `kalman` only).
+    pub pass_through: bool,
+}
+
+/// Parameters of the fixed-lag smoother (`kind = "fixed_lag"`): the [`KalmanKeys`] plus `lag`.
 ///
 /// Online, the output of each update is the RTS-smoothed estimate of the frame `lag` frames earlier (the first
 /// `lag` outputs are missing). Offline, outputs are aligned with their frames; the last `lag` frames are
@@ -643,86 +690,29 @@ impl Default for KalmanConfig {
 pub struct FixedLagConfig {
     /// Frames of look-ahead: one of 1 to 10, 15, 20, 30 (5).
     pub lag: usize,
-    /// As [`KalmanConfig::order`].
-    pub order: usize,
-    /// As [`KalmanConfig::measurement_std`], metres.
-    pub measurement_std: f64,
-    /// As [`KalmanConfig::bandwidth_hz`].
-    pub bandwidth_hz: f64,
-    /// As [`KalmanConfig::process_noise`].
-    pub process_noise: Option<f64>,
-    /// As [`KalmanConfig::gate_probability`].
-    pub gate_probability: Option<f64>,
-    /// As [`KalmanConfig::huber`].
-    pub huber: bool,
-    /// As [`KalmanConfig::max_rejections`].
-    pub max_rejections: u32,
-    /// As [`KalmanConfig::max_gap`].
-    pub max_gap: Option<FrameSpan>,
-    /// As [`KalmanConfig::per_coordinate`].
-    pub per_coordinate: bool,
-    /// As [`KalmanConfig::partial`].
-    pub partial: bool,
+    /// The filter it smooths (keys flattened into this table).
+    #[serde(flatten)]
+    pub filter: KalmanKeys,
 }
 
 impl Default for FixedLagConfig {
     fn default() -> Self {
-        let k = KalmanConfig::default();
         Self {
             lag: 5,
-            order: k.order,
-            measurement_std: k.measurement_std,
-            bandwidth_hz: k.bandwidth_hz,
-            process_noise: k.process_noise,
-            gate_probability: k.gate_probability,
-            huber: k.huber,
-            max_rejections: k.max_rejections,
-            max_gap: k.max_gap,
-            per_coordinate: k.per_coordinate,
-            partial: k.partial,
-        }
-    }
-}
-
-impl FixedLagConfig {
-    /// The Kalman filter it smooths.
-    fn kalman(&self) -> KalmanConfig {
-        KalmanConfig {
-            order: self.order,
-            measurement_std: self.measurement_std,
-            bandwidth_hz: self.bandwidth_hz,
-            process_noise: self.process_noise,
-            gate_probability: self.gate_probability,
-            huber: self.huber,
-            max_rejections: self.max_rejections,
-            max_gap: self.max_gap,
-            per_coordinate: self.per_coordinate,
-            partial: self.partial,
-            pass_through: false,
+            filter: KalmanKeys::default(),
         }
     }
 }
 
 /// Parameters of the Kalman + differential evolution stage (`kind = "kalman_de"`, Das et al.; see
-/// [`skelfilt_filters::kalman::KalmanDe`]): the Kalman filter's keys, then the DE's. Bone lengths are the
+/// [`skelfilt_filters::kalman::KalmanDe`]): the [`KalmanKeys`], then the DE's. Bone lengths are the
 /// medians over the recording.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KalmanDeConfig {
-    /// As [`KalmanConfig::order`].
-    pub order: usize,
-    /// As [`KalmanConfig::measurement_std`], metres.
-    pub measurement_std: f64,
-    /// As [`KalmanConfig::bandwidth_hz`].
-    pub bandwidth_hz: f64,
-    /// As [`KalmanConfig::process_noise`].
-    pub process_noise: Option<f64>,
-    /// As [`KalmanConfig::gate_probability`].
-    pub gate_probability: Option<f64>,
-    /// As [`KalmanConfig::per_coordinate`].
-    pub per_coordinate: bool,
-    /// As [`KalmanConfig::max_gap`].
-    pub max_gap: Option<FrameSpan>,
+    /// The filter of each joint (keys flattened into this table).
+    #[serde(flatten)]
+    pub filter: KalmanKeys,
     /// DE population (20).
     pub population: usize,
     /// DE generations per joint and frame (30).
@@ -743,15 +733,8 @@ pub struct KalmanDeConfig {
 
 impl Default for KalmanDeConfig {
     fn default() -> Self {
-        let k = KalmanConfig::default();
         Self {
-            order: k.order,
-            measurement_std: k.measurement_std,
-            bandwidth_hz: k.bandwidth_hz,
-            process_noise: k.process_noise,
-            gate_probability: k.gate_probability,
-            per_coordinate: k.per_coordinate,
-            max_gap: k.max_gap,
+            filter: KalmanKeys::default(),
             population: 20,
             generations: 30,
             mutation: 0.5,
@@ -764,25 +747,9 @@ impl Default for KalmanDeConfig {
     }
 }
 
-impl KalmanDeConfig {
-    /// The Kalman filter of each joint.
-    fn kalman(&self) -> KalmanConfig {
-        KalmanConfig {
-            order: self.order,
-            measurement_std: self.measurement_std,
-            bandwidth_hz: self.bandwidth_hz,
-            process_noise: self.process_noise,
-            gate_probability: self.gate_probability,
-            per_coordinate: self.per_coordinate,
-            max_gap: self.max_gap,
-            ..KalmanConfig::default()
-        }
-    }
-}
-
 /// The offline operation of a `kalman_de` stage of state size `N`.
 fn kalman_de_op<const N: usize>(c: &KalmanDeConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, ParamError> {
-    let kalman = kalman_params::<N>(&c.kalman(), ctx)?;
+    let kalman = kalman_params::<N>(&c.filter, false, ctx)?;
     let de = DeParams::new(
         c.population,
         c.generations,
@@ -839,10 +806,10 @@ fn kalman_de_op<const N: usize>(c: &KalmanDeConfig, ctx: &BuildContext<'_>) -> R
     }))
 }
 
-/// The fixed-lag parameters of a `fixed_lag` stage config.
-fn fixed_lag_cfg(cfg: &StageConfig) -> KalmanConfig {
+/// The Kalman keys of a `fixed_lag` stage config.
+fn fixed_lag_cfg(cfg: &StageConfig) -> &KalmanKeys {
     match cfg {
-        StageConfig::FixedLag(c) => c.kalman(),
+        StageConfig::FixedLag(c) => &c.filter,
         _ => unreachable!("per-point configs share the stage's kind"),
     }
 }
@@ -855,7 +822,7 @@ macro_rules! fixed_lag_stage {
     (@arms $spec:expr, $ctx:expr, $n:literal, $lag:expr, [$($l:literal)*]) => {
         match $lag {
             $($l => point_stage($spec, $ctx, |cfg, ctx| {
-                kalman_params::<$n>(&fixed_lag_cfg(cfg), ctx).map(FixedLag::<$n, $l>::new)
+                kalman_params::<$n>(fixed_lag_cfg(cfg), false, ctx).map(FixedLag::<$n, $l>::new)
             }),)*
             other => Err($ctx.param_error(
                 "fixed_lag",
@@ -960,26 +927,242 @@ pub enum BoneProjection {
     Iterative,
 }
 
+/// Which point pairs the `bones` stage holds at fixed distances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BonePairs {
+    /// The motion's bones (offline: a stream layout carries none).
+    Motion,
+    /// Rigid pairs found in the stage's input ([`crate::ops::bones::discover_rigid_pairs`]): over the whole
+    /// recording (offline), or over the first `discover` frames (online, output unconstrained until then).
+    Auto,
+    /// The pairs of point names in `given_pairs`.
+    Given,
+}
+
 /// Parameters of the bone-length constraint (`kind = "bones"`): every frame projected onto the lengths of the
-/// motion's bones (a motion without bones is an error). Moved samples are flagged `filtered`.
+/// motion's bones (a motion without bones is an error), of rigid pairs found in the data (`pairs = "auto"`),
+/// or of given pairs. Moved samples are flagged `filtered`. Online (look-ahead 0) with
+/// `lengths = "running_median"` and `pairs = "given"`, or `pairs = "auto"` with `discover`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BonesConfig {
+    /// `"motion"` (default), `"auto"` or `"given"`.
+    pub pairs: BonePairs,
+    /// With `pairs = "given"`: `[["LKNE", "LANK"], ...]`, point names.
+    pub given_pairs: Vec<[String; 2]>,
+    /// With `pairs = "auto"`: find the pairs in the first frames (`240`, `"2 s"`; found again at 2, 4 and 8
+    /// times that from all frames so far) and run online; absent: over the whole recording (offline).
+    pub discover: Option<FrameSpan>,
+    /// Rigid-pair threshold: largest relative spread of a pair's distance above the noise floor (0.01).
+    pub max_spread: f64,
+    /// Rigid pairs kept per point: its most rigid partners (3).
+    pub partners: usize,
     /// `"median"` (default) or `"running_median"`.
     pub lengths: BoneLengths,
-    /// `"tree"` (default) or `"iterative"`.
-    pub projection: BoneProjection,
+    /// `"tree"` (default for the motion's bones) or `"iterative"` (the only one, and the default, for pairs).
+    pub projection: Option<BoneProjection>,
     /// Sweeps of the iterative projection (10).
     pub sweeps: usize,
 }
 
 impl Default for BonesConfig {
     fn default() -> Self {
+        let rigid = RigidPairOptions::default();
         Self {
+            pairs: BonePairs::Motion,
+            given_pairs: Vec::new(),
+            discover: None,
+            max_spread: rigid.max_spread,
+            partners: rigid.partners,
             lengths: BoneLengths::Median,
-            projection: BoneProjection::Tree,
+            projection: None,
             sweeps: 10,
         }
+    }
+}
+
+impl BonesConfig {
+    /// `Some(reason)` when the constraint needs the whole recording.
+    pub const fn offline_reason(&self) -> Option<&'static str> {
+        match (self.pairs, self.lengths) {
+            (BonePairs::Motion, _) => Some(
+                "bone-length constraints need the recording's bones, which a stream layout does not carry; \
+                 use `pairs = \"given\"`, or `pairs = \"auto\"` with `discover`, and `lengths = \"running_median\"`",
+            ),
+            (_, BoneLengths::Median) => Some(
+                "`lengths = \"median\"` is the median over the whole recording; use `\"running_median\"` online",
+            ),
+            (BonePairs::Auto, _) if self.discover.is_none() => Some(
+                "rigid pairs are found over the whole recording; set `discover` to find them in the first frames",
+            ),
+            _ => None,
+        }
+    }
+}
+
+/// The `bones` stage with pairs, run frame by frame ([`OnlineRigid`]).
+struct RigidStage(OnlineRigid);
+
+impl CausalStage for RigidStage {
+    fn step(
+        &mut self,
+        _t_ns: i64,
+        input: &[f64],
+        _confidence: Option<&[f64]>,
+        output: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        output.copy_from_slice(input);
+        for (f, &x) in flags.iter_mut().zip(input) {
+            *f = if x.is_nan() {
+                Provenance::Missing
+            } else {
+                Provenance::Measured
+            };
+        }
+        self.0.apply_frame(output, flags);
+    }
+
+    fn reset(&mut self) {
+        self.0.reset();
+    }
+
+    fn stale_timestamps(&self) -> u64 {
+        0
+    }
+}
+
+/// Builds a `bones` stage over `given_pairs`.
+fn given_pairs_stage(
+    c: &BonesConfig,
+    spec: &StageSpec,
+    ctx: &BuildContext<'_>,
+    lengths: &LengthSource,
+) -> Result<Built, PipelineError> {
+    let kind = spec.config.kind();
+    let fail = |message: String| PipelineError::Stage {
+        stage: ctx.stage,
+        kind,
+        message,
+    };
+    let (points, sweeps) = (ctx.names.len(), c.sweeps);
+    let index = |name: &String| {
+        ctx.names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| PipelineError::UnknownPoint {
+                stage: ctx.stage,
+                kind,
+                point: name.clone(),
+                known: ctx.names.join(", "),
+            })
+    };
+    let pairs = c
+        .given_pairs
+        .iter()
+        .map(|[a, b]| Ok((index(a)?, index(b)?)))
+        .collect::<Result<Vec<_>, PipelineError>>()?;
+    if pairs.is_empty() {
+        return Err(fail("`pairs = \"given\"` needs `given_pairs`".to_owned()));
+    }
+    if *lengths == LengthSource::OnlineMedian {
+        let inner = OnlineRigid::given(points, &pairs, sweeps).map_err(|e| fail(e.to_string()))?;
+        return Ok(Built::Causal(Box::new(RigidStage(inner))));
+    }
+    PairConstraint::new(points, &pairs, sweeps).map_err(|e| fail(e.to_string()))?;
+    offline_per_point(spec, ctx, move |_, _| {
+        let pairs = pairs.clone();
+        Ok(Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+            constrain_motion_pairs(m, &pairs, sweeps).map_err(|e| e.to_string())
+        }) as OfflineOp)
+    })
+}
+
+/// Builds a `bones` stage.
+fn bones_stage(c: &BonesConfig, spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
+    let kind = spec.config.kind();
+    let fail = |message: String| PipelineError::Stage {
+        stage: ctx.stage,
+        kind,
+        message,
+    };
+    if let Some(point) = spec.points.keys().next() {
+        return Err(ctx.param_error(
+            kind,
+            Some(point),
+            ParamError::BadInteger {
+                name: "points",
+                value: spec.points.len(),
+                rule: "bone constraints couple all points: per-point overrides are not allowed",
+            },
+        ));
+    }
+    let lengths = match c.lengths {
+        BoneLengths::Median => LengthSource::RecordingMedian,
+        BoneLengths::RunningMedian => LengthSource::OnlineMedian,
+    };
+    if c.pairs != BonePairs::Given && !c.given_pairs.is_empty() {
+        return Err(fail("`given_pairs` needs `pairs = \"given\"`".to_owned()));
+    }
+    if c.pairs != BonePairs::Auto && c.discover.is_some() {
+        return Err(fail("`discover` needs `pairs = \"auto\"`".to_owned()));
+    }
+    if c.pairs == BonePairs::Motion {
+        let projection = match c.projection.unwrap_or(BoneProjection::Tree) {
+            BoneProjection::Tree => Projection::Tree,
+            BoneProjection::Iterative => Projection::Iterative { sweeps: c.sweeps },
+        };
+        return offline_per_point(spec, ctx, move |_, _| {
+            let lengths = lengths.clone();
+            Ok(Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+                constrain_motion(m, &lengths, projection).map_err(|e| match e {
+                    BoneError::NoBones => {
+                        "the motion has no bones: give them (`Motion::set_bones`, a bone list), use \
+                         `pairs = \"auto\"`, or drop the stage"
+                            .to_owned()
+                    }
+                    other => other.to_string(),
+                })
+            }) as OfflineOp)
+        });
+    }
+    if c.projection == Some(BoneProjection::Tree) {
+        return Err(fail(
+            "`projection = \"tree\"` needs the motion's bone tree; pairs are projected with \"iterative\""
+                .to_owned(),
+        ));
+    }
+    let options = RigidPairOptions {
+        max_spread: c.max_spread,
+        partners: c.partners,
+        ..RigidPairOptions::default()
+    };
+    options.validate().map_err(|e| fail(e.to_string()))?;
+    let (points, sweeps) = (ctx.names.len(), c.sweeps);
+    if c.pairs == BonePairs::Given {
+        return given_pairs_stage(c, spec, ctx, &lengths);
+    }
+    match c.discover {
+        Some(span) => {
+            if lengths == LengthSource::RecordingMedian {
+                return Err(fail(
+                    "`discover` finds pairs online: use `lengths = \"running_median\"` with it".to_owned(),
+                ));
+            }
+            let frames = usize::try_from(span.frames(ctx.rate_hz)).unwrap_or(usize::MAX);
+            let inner =
+                OnlineRigid::discovering(points, frames, options, sweeps).map_err(|e| fail(e.to_string()))?;
+            Ok(Built::Causal(Box::new(RigidStage(inner))))
+        }
+        None => offline_per_point(spec, ctx, move |_, _| {
+            let lengths = lengths.clone();
+            Ok(Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+                constrain_motion_rigid(m, &options, &lengths, sweeps)
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+            }) as OfflineOp)
+        }),
     }
 }
 
@@ -1075,7 +1258,8 @@ fn hampel_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Res
 
 /// Kalman parameters of order `N - 1` for a config, in the data's units.
 fn kalman_params<const N: usize>(
-    c: &KalmanConfig,
+    c: &KalmanKeys,
+    pass_through: bool,
     ctx: &BuildContext<'_>,
 ) -> Result<KalmanParams<N>, ParamError> {
     let std = ctx.length(c.measurement_std);
@@ -1086,7 +1270,27 @@ fn kalman_params<const N: usize>(
     }
     .with_gap(gap_policy(c.max_gap, ctx))
     .with_partial_measurements(c.partial)
-    .with_pass_through(c.pass_through);
+    .with_pass_through(pass_through);
+    let params = match &c.adaptive_noise {
+        Some(a) => {
+            let mut adaptive = AdaptiveNoise::new(a.forgetting, a.warmup)?;
+            if a.min_std.is_some() || a.max_std.is_some() {
+                let lo = ParamError::check_positive(
+                    "min_std",
+                    ctx.length(a.min_std.unwrap_or(c.measurement_std / 100.0)),
+                )?;
+                let hi = ParamError::check_positive(
+                    "max_std",
+                    ctx.length(a.max_std.unwrap_or(c.measurement_std * 100.0)),
+                )?;
+                adaptive = adaptive.with_bounds(lo * lo, hi * hi)?;
+            }
+            // With `bandwidth_hz` the process noise follows the learned noise (the bandwidth stays); a given
+            // `process_noise` stays fixed.
+            params.with_adaptive_noise(adaptive.with_scaled_process_noise(c.process_noise.is_none()))
+        }
+        None => params,
+    };
     Ok(match c.gate_probability {
         Some(p) => {
             let robust = if c.per_coordinate {
@@ -1146,7 +1350,8 @@ fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Res
     let filters = (0..ctx.names.len())
         .map(|j| {
             let (cfg, point) = ctx.point_config(spec, j);
-            kalman_params::<N>(kalman_cfg(cfg), ctx)
+            let c = kalman_cfg(cfg);
+            kalman_params::<N>(&c.filter, c.pass_through, ctx)
                 .map(Kalman::new)
                 .map_err(|e| ctx.param_error(kind, point, e))
         })
@@ -1321,7 +1526,7 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
             if let Some((p, _)) = spec
                 .points
                 .iter()
-                .find(|(_, c)| !matches!(c, StageConfig::Kalman(o) if o.order == k.order))
+                .find(|(_, c)| !matches!(c, StageConfig::Kalman(o) if o.filter.order == k.filter.order))
             {
                 return Err(PipelineError::Stage {
                     stage: ctx.stage,
@@ -1329,7 +1534,7 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                     message: format!("point `{p}` overrides `order`; one Kalman stage has one order"),
                 });
             }
-            match k.order {
+            match k.filter.order {
                 0 => kalman_stage::<1>(spec, ctx),
                 1 => kalman_stage::<2>(spec, ctx),
                 2 => kalman_stage::<3>(spec, ctx),
@@ -1341,7 +1546,9 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
             if let Some((p, _)) = spec
                 .points
                 .iter()
-                .find(|(_, c)| !matches!(c, StageConfig::FixedLag(o) if o.order == f.order && o.lag == f.lag))
+                .find(|(_, c)| {
+                    !matches!(c, StageConfig::FixedLag(o) if o.filter.order == f.filter.order && o.lag == f.lag)
+                })
             {
                 return Err(PipelineError::Stage {
                     stage: ctx.stage,
@@ -1351,7 +1558,7 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                     ),
                 });
             }
-            match f.order {
+            match f.filter.order {
                 0 => fixed_lag_stage!(spec, ctx, 1, f.lag),
                 1 => fixed_lag_stage!(spec, ctx, 2, f.lag),
                 2 => fixed_lag_stage!(spec, ctx, 3, f.lag),
@@ -1362,7 +1569,7 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
             let StageConfig::KalmanDe(c) = cfg else {
                 unreachable!()
             };
-            match c.order {
+            match c.filter.order {
                 0 => kalman_de_op::<1>(c, ctx),
                 1 => kalman_de_op::<2>(c, ctx),
                 2 => kalman_de_op::<3>(c, ctx),
@@ -1377,16 +1584,15 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         }),
         StageConfig::Rts(_) => offline_per_point(spec, ctx, |cfg, ctx| {
             let StageConfig::Rts(c) = cfg else { unreachable!() };
-            let c = c.clone();
-            let order = c.order;
-            match order {
-                0 => kalman_params::<1>(&c, ctx).map(|p| {
+            let c = c.filter.clone();
+            match c.order {
+                0 => kalman_params::<1>(&c, false, ctx).map(|p| {
                     rts_op(move |t, xyz, conf| rts_smooth(&p, t, xyz, conf).map(|s| (s.positions, s.flags)))
                 }),
-                1 => kalman_params::<2>(&c, ctx).map(|p| {
+                1 => kalman_params::<2>(&c, false, ctx).map(|p| {
                     rts_op(move |t, xyz, conf| rts_smooth(&p, t, xyz, conf).map(|s| (s.positions, s.flags)))
                 }),
-                2 => kalman_params::<3>(&c, ctx).map(|p| {
+                2 => kalman_params::<3>(&c, false, ctx).map(|p| {
                     rts_op(move |t, xyz, conf| rts_smooth(&p, t, xyz, conf).map(|s| (s.positions, s.flags)))
                 }),
                 other => Err(kalman_order_error(other)),
@@ -1403,39 +1609,7 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         StageConfig::LowdimKalman(c) => learned::build_lowdim(c, spec, ctx),
         #[cfg(feature = "lowrank")]
         StageConfig::Dictionary(c) => learned::build_dictionary(c, spec, ctx),
-        StageConfig::Bones(c) => {
-            if let Some(point) = spec.points.keys().next() {
-                return Err(ctx.param_error(
-                    kind,
-                    Some(point),
-                    ParamError::BadInteger {
-                        name: "points",
-                        value: spec.points.len(),
-                        rule: "bone constraints couple all points: per-point overrides are not allowed",
-                    },
-                ));
-            }
-            let lengths = match c.lengths {
-                BoneLengths::Median => LengthSource::RecordingMedian,
-                BoneLengths::RunningMedian => LengthSource::OnlineMedian,
-            };
-            let projection = match c.projection {
-                BoneProjection::Tree => Projection::Tree,
-                BoneProjection::Iterative => Projection::Iterative { sweeps: c.sweeps },
-            };
-            offline_per_point(spec, ctx, move |_, _| {
-                let lengths = lengths.clone();
-                Ok(Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-                    constrain_motion(m, &lengths, projection).map_err(|e| match e {
-                        BoneError::NoBones => {
-                            "the motion has no bones: give them (`Motion::set_bones`, a bone list) or drop the stage"
-                                .to_owned()
-                        }
-                        other => other.to_string(),
-                    })
-                }) as OfflineOp)
-            })
-        }
+        StageConfig::Bones(c) => bones_stage(c, spec, ctx),
         StageConfig::Particle(c) => {
             // Every point shares the particle count: it sizes the filters.
             if let Some((name, _)) = spec
