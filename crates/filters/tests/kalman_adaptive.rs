@@ -12,33 +12,15 @@
 
 use skelfilt_filters::kalman::{AdaptiveNoise, Kalman, KalmanCv, KalmanParams, RobustParams};
 use skelfilt_filters::{ParamError, PointFilter};
+use skelfilt_testkit::Lcg;
 
 const PERIOD_NS: i64 = 10_000_000; // 100 Hz
 const DT: f64 = 0.01;
 /// Spectral density of the white acceleration driving the tracks, mm^2 / s^3 (about 1 m/s^2 per sqrt(s)).
 const Q: f64 = 1.0e6;
 
-/// Deterministic random numbers (64-bit LCG): uniform in [0, 1) and standard normal (Box-Muller).
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-    }
-}
-
 /// A constant-velocity track (white acceleration of density `Q`, exact discretisation) of `frames` frames, mm.
-fn cv_track(rng: &mut Rng, frames: usize) -> Vec<[f64; 3]> {
+fn cv_track(rng: &mut Lcg, frames: usize) -> Vec<[f64; 3]> {
     // Exact sampling of the integrated white noise over one step: Q(dt) = q [dt^3/3 dt^2/2; dt^2/2 dt].
     let (a, b) = ((Q * DT * DT * DT / 12.0).sqrt(), (Q * DT).sqrt());
     let mut pos = [0.0, 500.0, 1000.0];
@@ -78,7 +60,7 @@ fn learned_stds(
     outliers: f64,
     robust: Option<RobustParams>,
 ) -> Vec<f64> {
-    let mut rng = Rng(seed);
+    let mut rng = Lcg(seed);
     let mut stds = Vec::new();
     for _ in 0..8 {
         let track = cv_track(&mut rng, 3000);
@@ -88,9 +70,9 @@ fn learned_stds(
             let mut z = [0.0; 3];
             for d in 0..3 {
                 z[d] = p[d] + sigma * rng.normal();
-                if rng.uniform() < outliers {
-                    let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
-                    z[d] += sign * sigma * (20.0 + 20.0 * rng.uniform());
+                if rng.unit() < outliers {
+                    let sign = if rng.unit() < 0.5 { -1.0 } else { 1.0 };
+                    z[d] += sign * sigma * (20.0 + 20.0 * rng.unit());
                 }
             }
             f.step(k as i64 * PERIOD_NS, z, 1.0);
@@ -158,7 +140,7 @@ fn ungated_outliers_would_inflate_it() {
 
 #[test]
 fn missing_samples_leave_the_estimate_unchanged() {
-    let mut rng = Rng(4);
+    let mut rng = Lcg(4);
     let track = cv_track(&mut rng, 600);
     let mut f = filter(50.0, None);
     let mut before = [0.0; 3];
@@ -196,7 +178,7 @@ fn missing_samples_leave_the_estimate_unchanged() {
 
 #[test]
 fn bounds_hold_and_parameters_are_validated() {
-    let mut rng = Rng(5);
+    let mut rng = Lcg(5);
     let track = cv_track(&mut rng, 1000);
     let bounded = AdaptiveNoise::default().with_bounds(400.0, 900.0).unwrap();
     let mut f = Kalman::new(
@@ -231,7 +213,7 @@ fn scaled_process_noise_keeps_the_gain_and_learns_the_scale() {
     // filter's all along.
     let sigma = 5.0;
     for k in [0.01, 100.0] {
-        let mut rng = Rng(6);
+        let mut rng = Lcg(6);
         let track = cv_track(&mut rng, 3000);
         let noise: Vec<[f64; 3]> = (0..track.len())
             .map(|_| [rng.normal(), rng.normal(), rng.normal()].map(|n| sigma * n))

@@ -16,21 +16,9 @@ use skelfilt_filters::kalman::{
     rts_smooth,
 };
 use skelfilt_filters::{GapPolicy, ParamError, PointBank, PointFilter, Provenance, VecPointBank};
+use skelfilt_testkit::Lcg;
 
 const PERIOD_NS: i64 = 10_000_000; // 100 Hz
-
-/// Deterministic uniform noise in [-1, 1) (64-bit LCG).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
 
 /// A smooth 3D trajectory in mm at frame `k` (100 Hz).
 fn truth(k: usize) -> [f64; 3] {
@@ -118,9 +106,9 @@ fn noisy_run(
         .map(|k| {
             let t = truth(k);
             let mut z = [
-                t[0] + 2.0 * rng.next(),
-                t[1] + 2.0 * rng.next(),
-                t[2] + 2.0 * rng.next(),
+                t[0] + 2.0 * rng.symmetric(),
+                t[1] + 2.0 * rng.symmetric(),
+                t[2] + 2.0 * rng.symmetric(),
             ];
             if let Some((at, e)) = spike
                 && at == k
@@ -171,9 +159,9 @@ fn a_true_jump_is_recovered_after_max_rejections() {
         let off = if k >= 100 { jump } else { [0.0; 3] };
         let want = [t[0] + off[0], t[1] + off[1], t[2] + off[2]];
         let z = [
-            want[0] + 2.0 * rng.next(),
-            want[1] + 2.0 * rng.next(),
-            want[2] + 2.0 * rng.next(),
+            want[0] + 2.0 * rng.symmetric(),
+            want[1] + 2.0 * rng.symmetric(),
+            want[2] + 2.0 * rng.symmetric(),
         ];
         let out = kf.step(k as i64 * PERIOD_NS, z, 1.0);
         match k {
@@ -229,15 +217,15 @@ fn run_fixed_lag<const L: usize>(params: KalmanCvParams) {
     let mut z = Vec::new();
     let mut t = 0i64;
     for k in 0..n {
-        t += PERIOD_NS + ((rng.next() * 3e6) as i64);
+        t += PERIOD_NS + ((rng.symmetric() * 3e6) as i64);
         t_ns.push(t);
         let tr = truth(k);
         let mut p = [
-            tr[0] + 2.0 * rng.next(),
-            tr[1] + 2.0 * rng.next(),
-            tr[2] + 2.0 * rng.next(),
+            tr[0] + 2.0 * rng.symmetric(),
+            tr[1] + 2.0 * rng.symmetric(),
+            tr[2] + 2.0 * rng.symmetric(),
         ];
-        let missing = (40..44).contains(&k) || (120..135).contains(&k) || rng.next() > 0.85;
+        let missing = (40..44).contains(&k) || (120..135).contains(&k) || rng.symmetric() > 0.85;
         if missing {
             p = [f64::NAN; 3];
         }
@@ -298,9 +286,9 @@ fn fixed_lag_smooths_better_than_the_filter() {
     for k in 0..2000 {
         let t = truth(k);
         let z = [
-            t[0] + 2.0 * rng.next(),
-            t[1] + 2.0 * rng.next(),
-            t[2] + 2.0 * rng.next(),
+            t[0] + 2.0 * rng.symmetric(),
+            t[1] + 2.0 * rng.symmetric(),
+            t[2] + 2.0 * rng.symmetric(),
         ];
         let a = kf.step(k as i64 * PERIOD_NS, z, 1.0);
         let b = fl.step(k as i64 * PERIOD_NS, z, 1.0);
@@ -409,7 +397,9 @@ fn point_bank_runs_one_filter_per_point() {
     let mut flags = vec![Provenance::Missing; 3 * points];
     let mut rng = Lcg(1);
     for k in 0..100 {
-        let frame: Vec<f64> = (0..3 * points).map(|i| i as f64 * 10.0 + rng.next()).collect();
+        let frame: Vec<f64> = (0..3 * points)
+            .map(|i| i as f64 * 10.0 + rng.symmetric())
+            .collect();
         bank.step_frame(k * PERIOD_NS, &frame, None, &mut out, &mut flags);
         for (j, f) in single.iter_mut().enumerate() {
             let s = f.step(
@@ -488,9 +478,9 @@ fn robust_update_survives_the_outlier_benchmark() {
         let t = truth(k);
         let mut z = [0.0; 3];
         for a in 0..3 {
-            z[a] = t[a] + 2.0 * rng.next();
-            if rng.next() > 0.8 {
-                z[a] += 500.0 * rng.next();
+            z[a] = t[a] + 2.0 * rng.symmetric();
+            if rng.symmetric() > 0.8 {
+                z[a] += 500.0 * rng.symmetric();
             }
         }
         for (f, e) in filters.iter_mut().zip(&mut sse) {
@@ -566,7 +556,7 @@ fn custom_models_plug_into_the_engine() {
         let z = if k % 13 == 5 {
             [f64::NAN; 3]
         } else {
-            [t[0] + rng.next(), t[1], t[2]]
+            [t[0] + rng.symmetric(), t[1], t[2]]
         };
         let (sa, sb) = (
             a.step(k as i64 * PERIOD_NS, z, 0.7),

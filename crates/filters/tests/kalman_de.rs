@@ -9,23 +9,11 @@
 
 use skelfilt_filters::kalman::{DeParams, KalmanCvParams, KalmanDe};
 use skelfilt_filters::{ParamError, Provenance};
+use skelfilt_testkit::Lcg;
 
 mod common;
 
 use common::alloc::allocations;
-
-/// Deterministic uniform noise in [-1, 1) (64-bit LCG).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
 
 const JOINTS: usize = 5;
 const BONES: [(usize, usize); 4] = [(0, 1), (1, 2), (2, 3), (1, 4)];
@@ -94,7 +82,7 @@ fn run(bank: &mut KalmanDe<2>, frames: usize) -> (f64, f64, Vec<f64>) {
     let mut all = Vec::new();
     for k in 0..frames {
         let t = truth(k);
-        let z: Vec<f64> = t.iter().map(|v| v + 100.0 * rng.next()).collect();
+        let z: Vec<f64> = t.iter().map(|v| v + 100.0 * rng.symmetric()).collect();
         bank.step(k as i64 * PERIOD_NS, &z, None, &mut out, &mut flags);
         if k >= 50 {
             be += bone_error(&out);
@@ -167,7 +155,7 @@ fn stepping_does_not_allocate() {
     for k in 0..500 {
         let t = truth(k);
         for (v, t) in z.iter_mut().zip(t) {
-            *v = t + 100.0 * rng.next();
+            *v = t + 100.0 * rng.symmetric();
         }
         if k % 13 == 0 {
             z[4] = f64::NAN;

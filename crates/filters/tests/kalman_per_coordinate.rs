@@ -16,21 +16,9 @@
 
 use skelfilt_filters::kalman::{FixedLag, KalmanCv, KalmanCvParams, RobustParams, rts_smooth};
 use skelfilt_filters::{PointFilter, Provenance};
+use skelfilt_testkit::Lcg;
 
 const PERIOD_NS: i64 = 10_000_000; // 100 Hz
-
-/// Deterministic uniform noise in [-1, 1) (64-bit LCG).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
 
 /// A smooth 3D trajectory in mm at frame `k` (100 Hz).
 fn truth(k: usize) -> [f64; 3] {
@@ -51,9 +39,9 @@ fn params() -> KalmanCvParams {
 fn noisy(rng: &mut Lcg, k: usize, jitter: f64) -> [f64; 3] {
     let t = truth(k);
     [
-        t[0] + jitter * rng.next(),
-        t[1] + jitter * rng.next(),
-        t[2] + jitter * rng.next(),
+        t[0] + jitter * rng.symmetric(),
+        t[1] + jitter * rng.symmetric(),
+        t[2] + jitter * rng.symmetric(),
     ]
 }
 
@@ -118,7 +106,7 @@ fn partial_measurements_lower_the_error_with_scattered_missing_coordinates() {
     for k in 0..3000 {
         let mut z = noisy(&mut rng, k, 17.0);
         for v in &mut z {
-            if k > 0 && rng.next() < -0.8 {
+            if k > 0 && rng.symmetric() < -0.8 {
                 *v = f64::NAN;
             }
         }
@@ -212,8 +200,8 @@ fn hej_error(robust: RobustParams, seed: u64) -> f64 {
     for k in 0..4000 {
         let mut z = noisy(&mut rng, k, 17.0);
         for v in &mut z {
-            let u = rng.next();
-            let e = 500.0 * rng.next();
+            let u = rng.symmetric();
+            let e = 500.0 * rng.symmetric();
             if k > 0 && u > 0.8 {
                 *v += e;
             }
@@ -244,14 +232,14 @@ fn covariances_stay_symmetric_positive_definite_with_partial_and_rejected_coordi
     for k in 0..20_000 {
         let mut z = noisy(&mut rng, k, 17.0);
         for v in &mut z {
-            let u = rng.next();
+            let u = rng.symmetric();
             if u > 0.9 {
                 *v = f64::NAN;
             } else if u < -0.9 {
-                *v += 400.0 * rng.next();
+                *v += 400.0 * rng.symmetric();
             }
         }
-        kf.step(k as i64 * PERIOD_NS, z, 0.5 + 0.5 * rng.next().abs());
+        kf.step(k as i64 * PERIOD_NS, z, 0.5 + 0.5 * rng.symmetric().abs());
         if kf.is_initialised() {
             for (a, p) in kf.axis_covariances().iter().enumerate() {
                 assert_eq!(p, &p.transpose(), "frame {k} axis {a}");
@@ -272,7 +260,7 @@ fn smoothers_use_partly_missing_points() {
         .map(|k| {
             let mut z = noisy(&mut rng, k, 17.0);
             for v in &mut z {
-                if k > 0 && rng.next() < -0.8 {
+                if k > 0 && rng.symmetric() < -0.8 {
                     *v = f64::NAN;
                 }
             }

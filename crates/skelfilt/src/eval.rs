@@ -497,6 +497,13 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
          gate_probability = 0.999\nper_coordinate = true\n\n\
          [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
     ),
+    // The same pairs fed back into the filter states after each update (estimate projection with feedback,
+    // Simon & Chia 2002): the next prediction starts from the constrained estimate.
+    (
+        "kalman_robust_axis+rigid_feedback",
+        "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
+         gate_probability = 0.999\nper_coordinate = true\nconstrain = { discover = \"1 s\" }\n",
+    ),
     (
         "fixed_lag20+rigid",
         "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\

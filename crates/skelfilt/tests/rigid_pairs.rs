@@ -2,6 +2,7 @@
 //! a synthetic rigid-segment motion, most true bones of the CMU joint files, a clear error when there are
 //! none, and the online stage (look-ahead 0) lowering the error of a causal filter.
 
+use skelfilt_testkit::Lcg;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
@@ -11,21 +12,6 @@ use skelfilt::ops::bones::{
 };
 use skelfilt::pipeline::Pipeline;
 use skelfilt::{Motion, Provenance, Units};
-
-/// A small deterministic generator (PCG-style LCG), uniform in [-1, 1).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        #[expect(clippy::cast_precision_loss, reason = "53 bits into a double")]
-        let u = (self.0 >> 11) as f64 / (1u64 << 53) as f64;
-        2.0 * u - 1.0
-    }
-}
 
 /// Rotation of `v` by `angle` about the unit axis `k` (Rodrigues).
 fn rotate(v: [f64; 3], k: [f64; 3], angle: f64) -> [f64; 3] {
@@ -52,13 +38,17 @@ fn rigid_segments(jitter_mm: f64, seed: u64) -> (Motion, Vec<usize>) {
     let mut segment_of = Vec::new();
     for (s, &n) in SEGMENTS.iter().enumerate() {
         for _ in 0..n {
-            offsets.push([250.0 * rng.next(), 250.0 * rng.next(), 250.0 * rng.next()]);
+            offsets.push([
+                250.0 * rng.symmetric(),
+                250.0 * rng.symmetric(),
+                250.0 * rng.symmetric(),
+            ]);
             segment_of.push(s);
         }
     }
     let axes: Vec<[f64; 3]> = (0..SEGMENTS.len())
         .map(|_| {
-            let v = [rng.next(), rng.next(), rng.next() + 2.0];
+            let v = [rng.symmetric(), rng.symmetric(), rng.symmetric() + 2.0];
             let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             [v[0] / n, v[1] / n, v[2] / n]
         })
@@ -81,7 +71,7 @@ fn rigid_segments(jitter_mm: f64, seed: u64) -> (Motion, Vec<usize>) {
                 1000.0 + 80.0 * (0.7 * f * time + 0.5).sin(),
             ];
             for a in 0..3 {
-                pos.push(centre[a] + r[a] + jitter_mm * rng.next());
+                pos.push(centre[a] + r[a] + jitter_mm * rng.symmetric());
             }
         }
     }
@@ -213,7 +203,7 @@ fn cmu_joint_files_give_most_true_bones_clean_and_after_a_smoother() {
 fn independent_points() -> Motion {
     let mut rng = Lcg(9);
     let (frames, points) = (300, 5);
-    let phases: Vec<f64> = (0..points * 3).map(|_| 3.0 * rng.next()).collect();
+    let phases: Vec<f64> = (0..points * 3).map(|_| 3.0 * rng.symmetric()).collect();
     let mut pos = Vec::with_capacity(frames * points * 3);
     for t in 0..frames {
         #[expect(clippy::cast_precision_loss, reason = "frame index")]

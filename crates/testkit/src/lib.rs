@@ -1,4 +1,5 @@
-//! Test support shared by the skelfilt crates.
+//! Test support shared by the skelfilt crates: the counting allocator of the no-allocation tests and the
+//! deterministic random numbers ([`Lcg`]) of the synthetic-track tests.
 //!
 //! [`CountingAllocator`] is the global allocator of every no-allocation test (`alloc_*.rs`,
 //! `pipeline_alloc.rs`, `serve_alloc.rs`, ...). It counts each allocation and reallocation made by a thread,
@@ -108,5 +109,66 @@ mod tests {
             .unwrap();
         // Spawning allocates on this thread (the same amount each time); the child's Vec is not counted.
         assert_eq!(super::allocations() - before, spawned);
+    }
+}
+
+/// Deterministic random numbers for tests: a 64-bit linear congruential generator (Knuth's MMIX constants),
+/// seeded by its state, so every test run draws the same sequence on every machine.
+///
+/// ```text
+/// x_{k+1} = 6364136223846793005 x_k + 1442695040888963407   (mod 2^64)
+/// unit      = (x_{k+1} >> 11) / 2^53                     in [0, 1)
+/// symmetric = 2 unit - 1                                  in [-1, 1)
+/// normal    = sqrt(-2 ln u) cos(2 pi v), u, v two units   (Box & Muller 1958)
+/// ```
+/// Knuth, *The Art of Computer Programming*, vol. 2, section 3.3.4 (MMIX constants). Not for statistics beyond
+/// test noise: the low bits of an LCG are weak, which the `>> 11` drops.
+#[derive(Debug, Clone)]
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// Uniform in `[0, 1)`, 53 random bits.
+    pub fn unit(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        #[expect(clippy::cast_precision_loss, reason = "53 bits fit a double exactly")]
+        let x = (self.0 >> 11) as f64;
+        x / 9_007_199_254_740_992.0 // 2^53
+    }
+
+    /// Uniform in `[-1, 1)`: `2 unit - 1` (exact: scaling by 2 loses no bits).
+    pub fn symmetric(&mut self) -> f64 {
+        2.0 * self.unit() - 1.0
+    }
+
+    /// Standard normal by the Box-Muller transform of two [`unit`](Self::unit) draws.
+    pub fn normal(&mut self) -> f64 {
+        let u = self.unit().max(1e-300);
+        let v = self.unit();
+        (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+    }
+}
+
+#[cfg(test)]
+mod lcg_tests {
+    use super::Lcg;
+
+    #[test]
+    fn lcg_draws_stay_in_range_and_repeat_by_seed() {
+        let (mut a, mut b) = (Lcg(7), Lcg(7));
+        let mut sum = 0.0;
+        for _ in 0..10_000 {
+            let (u, s) = (a.unit(), a.symmetric());
+            assert!((0.0..1.0).contains(&u));
+            assert!((-1.0..1.0).contains(&s));
+            assert_eq!(u.to_bits(), b.unit().to_bits());
+            assert_eq!(s.to_bits(), b.symmetric().to_bits());
+            sum += a.normal();
+            let _ = b.normal();
+        }
+        // Mean of 10,000 standard normals: within 5 standard errors (0.05) of 0.
+        assert!((sum / 10_000.0).abs() < 0.05, "mean {}", sum / 10_000.0);
     }
 }

@@ -533,6 +533,34 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         }
     }
 
+    /// Moves the position component of each axis' state by `delta`, and (order 1 and up) the velocity
+    /// component by `velocity_gain * delta`, keeping the covariances: estimate projection with feedback
+    /// (Simon & Chia 2002; Simon 2010, section 2.3), where `delta` is the constrained position minus the
+    /// filtered one. `velocity_gain = 0` leaves the velocity (as [`Kalman::set_position`]); `1 / dt` makes the
+    /// velocity agree with the corrected displacement over the last step:
+    ///
+    /// ```text
+    /// x_a[0] += delta_a
+    /// x_a[1] += velocity_gain * delta_a      (N >= 2)
+    /// ```
+    ///
+    /// No effect without a state; a non-finite component of `delta` (or of its velocity change) is skipped.
+    pub fn shift_position(&mut self, delta: [f64; 3], velocity_gain: f64) {
+        if !self.initialised {
+            return;
+        }
+        for (x, d) in self.x.iter_mut().zip(delta) {
+            if !d.is_finite() {
+                continue;
+            }
+            x[0] += d;
+            let dv = velocity_gain * d;
+            if N >= 2 && dv.is_finite() {
+                x[1] += dv;
+            }
+        }
+    }
+
     /// The measurement variance of each coordinate at confidence 1 in use for the next step: the adaptive
     /// estimate (see [`KalmanParams::with_adaptive_noise`]), or the configured `R` for all three.
     pub fn measurement_variances(&self) -> [f64; 3] {

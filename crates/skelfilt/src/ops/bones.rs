@@ -969,15 +969,26 @@ impl PairConstraint {
     /// If `frame` or `flags` is not `3 x points` long (a caller bug).
     #[track_caller]
     pub fn apply_frame(&mut self, frame: &mut [f64], flags: &mut [Provenance]) {
+        self.apply_frame_from(None, frame, flags);
+    }
+
+    /// As [`PairConstraint::apply_frame`], with the lengths learned and the gate checked on `reference` (the
+    /// same points unconstrained) instead of `frame`, or on `frame` when `None`.
+    #[track_caller]
+    fn apply_frame_from(&mut self, reference: Option<&[f64]>, frame: &mut [f64], flags: &mut [Provenance]) {
         assert!(
-            frame.len() == 3 * self.points && flags.len() == frame.len(),
-            "PairConstraint::apply_frame: expected {} values and flags, got {} and {}",
+            frame.len() == 3 * self.points
+                && flags.len() == frame.len()
+                && reference.is_none_or(|r| r.len() == frame.len()),
+            "PairConstraint::apply_frame: expected {} values, flags and reference values, got {}, {} and {:?}",
             3 * self.points,
             frame.len(),
-            flags.len()
+            flags.len(),
+            reference.map(<[f64]>::len)
         );
-        self.learn(frame);
-        self.gate(frame);
+        let seen = reference.unwrap_or(frame);
+        self.learn(seen);
+        self.gate(seen);
         self.before.copy_from_slice(frame);
         project_iterative(frame, &self.pairs, &self.active, self.sweeps);
         for ((f, b), fl) in frame.iter().zip(&self.before).zip(flags.iter_mut()) {
@@ -1102,10 +1113,36 @@ impl OnlineRigid {
     /// If `frame` or `flags` is not `3 x points` long (a caller bug).
     #[track_caller]
     pub fn apply_frame(&mut self, frame: &mut [f64], flags: &mut [Provenance]) {
+        self.apply_frame_from(None, frame, flags);
+    }
+
+    /// Projects `frame` onto the pairs found, and the lengths learned, in `reference`: the same points
+    /// unconstrained (for a constraint fed back into the filter that produced `frame`, whose output would
+    /// otherwise confirm its own lengths and never let a wrong pair go). Does not allocate.
+    ///
+    /// # Panics
+    /// If `reference`, `frame` or `flags` is not `3 x points` long (a caller bug).
+    #[track_caller]
+    pub fn apply_frame_with_reference(
+        &mut self,
+        reference: &[f64],
+        frame: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        assert_eq!(
+            reference.len(),
+            frame.len(),
+            "OnlineRigid::apply_frame_with_reference: reference and frame differ in length"
+        );
+        self.apply_frame_from(Some(reference), frame, flags);
+    }
+
+    #[track_caller]
+    fn apply_frame_from(&mut self, reference: Option<&[f64]>, frame: &mut [f64], flags: &mut [Provenance]) {
         if let Some(finder) = self.finder.as_mut()
             && self.kept_frames < self.discover_frames
         {
-            self.kept.extend_from_slice(frame);
+            self.kept.extend_from_slice(reference.unwrap_or(frame));
             self.kept_frames += 1;
             if self.kept_frames == self.next_discovery {
                 self.next_discovery = self.next_discovery.saturating_mul(2).min(self.discover_frames);
@@ -1137,7 +1174,7 @@ impl OnlineRigid {
             }
         }
         if self.state == OnlineState::Constraining {
-            self.constraint.apply_frame(frame, flags);
+            self.constraint.apply_frame_from(reference, frame, flags);
         }
     }
 

@@ -678,6 +678,87 @@ pub struct KalmanConfig {
     /// Output measured, accepted coordinates as they are (flagged `measured`) and the filter only where a
     /// coordinate is missing or rejected: gap filling without smoothing (default `false`; `kalman` only).
     pub pass_through: bool,
+    /// Rigid-pair constraint fed back into the filters' states after every update (`constrain = {}` for the
+    /// defaults; `kalman` only; see [`KalmanConstraintConfig`]).
+    pub constrain: Option<KalmanConstraintConfig>,
+}
+
+/// How the feedback of a constrained `kalman` stage treats each point's velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedbackVelocity {
+    /// Only the position moves to the constrained one (default).
+    #[default]
+    Keep,
+    /// The velocity moves by the position's correction over the last time step (`delta / dt`).
+    Shift,
+}
+
+/// The `constrain` table of a `kalman` stage: estimate projection with feedback (Simon & Chia 2002, "Kalman
+/// filtering with state equality constraints", IEEE TAES 38(1); Simon 2010, IET CTA 4(8)). After each
+/// frame's update the filtered positions are projected onto rigid-pair lengths, as the online `bones` stage
+/// does ([`OnlineRigid`]), and the projected positions are written back into each point's state, so the next
+/// prediction starts from the constrained estimate:
+///
+/// ```text
+/// x_hat+ = argmin |x - x_hat|  subject to  |x_i - x_j| = l_ij  for each rigid pair (i, j)
+/// ```
+///
+/// (an unweighted projection, `W = I`, solved by [`skelfilt_filters::constraints::project_iterative`]); the
+/// covariances are kept. The output is the projected positions. Causal, look-ahead 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct KalmanConstraintConfig {
+    /// `"auto"` (default: rigid pairs found in the filter's output over the first `discover` frames) or
+    /// `"given"` (`given_pairs`).
+    pub pairs: BonePairs,
+    /// With `pairs = "given"`: `[["LKNE", "LANK"], ...]`, point names.
+    pub given_pairs: Vec<[String; 2]>,
+    /// With `pairs = "auto"`: frames to find the pairs in (default `"1 s"`; found again at 2, 4 and 8 times
+    /// that); the output is not constrained before.
+    pub discover: FrameSpan,
+    /// Rigid-pair threshold: largest relative spread of a pair's distance above the noise floor (0.01).
+    pub max_spread: f64,
+    /// Rigid pairs kept per point (3).
+    pub partners: usize,
+    /// Sweeps of the iterative projection (10).
+    pub sweeps: usize,
+    /// `"keep"` (default) or `"shift"` (see [`FeedbackVelocity`]).
+    pub velocity: FeedbackVelocity,
+    /// `"unconstrained"` (default) or `"output"` (see [`FeedbackLearn`]).
+    pub learn: FeedbackLearn,
+    /// Fraction of the projection's correction written back into the states, `[0, 1]` (1: the full
+    /// projection; 0: none, the output is then that of a `bones` stage after the filter).
+    pub feedback: f64,
+}
+
+/// What the pairs and lengths of a constrained `kalman` stage are learned from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedbackLearn {
+    /// A copy of the filters run without feedback (default): twice the filtering, but a pair that is not
+    /// rigid shows it moving and is let go.
+    #[default]
+    Unconstrained,
+    /// The constrained filters' own output (it tends to confirm the lengths it was pulled to).
+    Output,
+}
+
+impl Default for KalmanConstraintConfig {
+    fn default() -> Self {
+        let rigid = RigidPairOptions::default();
+        Self {
+            pairs: BonePairs::Auto,
+            given_pairs: Vec::new(),
+            discover: FrameSpan::Seconds(1.0),
+            max_spread: rigid.max_spread,
+            partners: rigid.partners,
+            sweeps: 10,
+            velocity: FeedbackVelocity::Keep,
+            learn: FeedbackLearn::Unconstrained,
+            feedback: 1.0,
+        }
+    }
 }
 
 /// Parameters of the fixed-lag smoother (`kind = "fixed_lag"`): the [`KalmanKeys`] plus `lag`.
@@ -1344,7 +1425,173 @@ impl<const N: usize> CausalStage for KalmanStage<N> {
     }
 }
 
-/// A `kalman` stage of state size `N`, per-point parameters from the stage's config.
+/// A `kalman` stage with `constrain`: the filters, the online rigid-pair projection of their output, and the
+/// feedback of the projection into their states (see [`KalmanConstraintConfig`]). Does not allocate per step.
+struct KalmanRigidStage<const N: usize> {
+    kalman: KalmanStage<N>,
+    rigid: OnlineRigid,
+    // The same filters without feedback, their output and flags (`learn = "unconstrained"`).
+    shadow: Option<(KalmanStage<N>, Vec<f64>, Vec<Provenance>)>,
+    // The filters' output before the projection.
+    before: Vec<f64>,
+    shift_velocity: bool,
+    feedback: f64,
+    last_t_ns: Option<i64>,
+}
+
+impl<const N: usize> CausalStage for KalmanRigidStage<N> {
+    fn step(
+        &mut self,
+        t_ns: i64,
+        input: &[f64],
+        confidence: Option<&[f64]>,
+        output: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        self.kalman.step(t_ns, input, confidence, output, flags);
+        self.before.copy_from_slice(output);
+        match &mut self.shadow {
+            Some((shadow, reference, reference_flags)) => {
+                shadow.step(t_ns, input, confidence, reference, reference_flags);
+                self.rigid.apply_frame_with_reference(reference, output, flags);
+            }
+            None => self.rigid.apply_frame(output, flags),
+        }
+        #[expect(clippy::cast_precision_loss, reason = "frame intervals are far below 2^52 ns")]
+        let gain = match self.last_t_ns {
+            Some(t0) if self.shift_velocity && t_ns > t0 => 1e9 / (t_ns - t0) as f64,
+            _ => 0.0,
+        };
+        self.last_t_ns = Some(t_ns);
+        let each = self
+            .kalman
+            .filters
+            .iter_mut()
+            .zip(output.chunks_exact(3).zip(self.before.chunks_exact(3)));
+        for (f, (after, before)) in each {
+            let delta: [f64; 3] = std::array::from_fn(|a| self.feedback * (after[a] - before[a]));
+            if delta.iter().any(|d| d.is_finite() && *d != 0.0) {
+                f.shift_position(delta, gain);
+            }
+        }
+    }
+
+    fn reset(&mut self) {
+        self.kalman.reset();
+        if let Some((shadow, _, _)) = &mut self.shadow {
+            shadow.reset();
+        }
+        self.rigid.reset();
+        self.last_t_ns = None;
+    }
+
+    fn stale_timestamps(&self) -> u64 {
+        self.kalman.stale_timestamps()
+    }
+}
+
+/// Builds the constrained form of a `kalman` stage around its filters.
+fn kalman_rigid_stage<const N: usize>(
+    kalman: KalmanStage<N>,
+    c: &KalmanConstraintConfig,
+    spec: &StageSpec,
+    ctx: &BuildContext<'_>,
+) -> Result<KalmanRigidStage<N>, PipelineError> {
+    let kind = spec.config.kind();
+    let fail = |message: String| PipelineError::Stage {
+        stage: ctx.stage,
+        kind,
+        message,
+    };
+    if kalman_cfg(&spec.config).pass_through {
+        return Err(fail(
+            "`constrain` feeds the projection back into the filter's state; it cannot go with `pass_through`"
+                .to_owned(),
+        ));
+    }
+    if let Some((p, _)) = spec
+        .points
+        .iter()
+        .find(|(_, o)| !matches!(o, StageConfig::Kalman(o) if o.constrain.as_ref() == Some(c)))
+    {
+        return Err(fail(format!(
+            "point `{p}` overrides `constrain`; the constraint couples all points of the stage"
+        )));
+    }
+    if !(0.0..=1.0).contains(&c.feedback) {
+        return Err(fail(format!(
+            "`constrain.feedback` must be in [0, 1], got {}",
+            c.feedback
+        )));
+    }
+    let points = ctx.names.len();
+    let rigid = match c.pairs {
+        BonePairs::Motion => {
+            return Err(fail(
+                "`constrain.pairs = \"motion\"` is offline (a stream carries no bones); use \"auto\" or \"given\""
+                    .to_owned(),
+            ));
+        }
+        BonePairs::Given => {
+            let index = |name: &String| {
+                ctx.names
+                    .iter()
+                    .position(|n| n == name)
+                    .ok_or_else(|| PipelineError::UnknownPoint {
+                        stage: ctx.stage,
+                        kind,
+                        point: name.clone(),
+                        known: ctx.names.join(", "),
+                    })
+            };
+            let pairs = c
+                .given_pairs
+                .iter()
+                .map(|[a, b]| Ok((index(a)?, index(b)?)))
+                .collect::<Result<Vec<_>, PipelineError>>()?;
+            if pairs.is_empty() {
+                return Err(fail(
+                    "`constrain.pairs = \"given\"` needs `given_pairs`".to_owned(),
+                ));
+            }
+            OnlineRigid::given(points, &pairs, c.sweeps).map_err(|e| fail(format!("constrain: {e}")))?
+        }
+        BonePairs::Auto => {
+            if !c.given_pairs.is_empty() {
+                return Err(fail(
+                    "`constrain.given_pairs` needs `pairs = \"given\"`".to_owned(),
+                ));
+            }
+            let options = RigidPairOptions {
+                max_spread: c.max_spread,
+                partners: c.partners,
+                ..RigidPairOptions::default()
+            };
+            options.validate().map_err(|e| fail(format!("constrain: {e}")))?;
+            let frames = usize::try_from(c.discover.frames(ctx.rate_hz)).unwrap_or(usize::MAX);
+            OnlineRigid::discovering(points, frames, options, c.sweeps)
+                .map_err(|e| fail(format!("constrain: {e}")))?
+        }
+    };
+    let shadow = (c.learn == FeedbackLearn::Unconstrained).then(|| {
+        let copy = KalmanStage {
+            filters: kalman.filters.clone(),
+        };
+        (copy, vec![0.0; 3 * points], vec![Provenance::Missing; 3 * points])
+    });
+    Ok(KalmanRigidStage {
+        kalman,
+        rigid,
+        shadow,
+        before: vec![0.0; 3 * points],
+        shift_velocity: c.velocity == FeedbackVelocity::Shift,
+        feedback: c.feedback,
+        last_t_ns: None,
+    })
+}
+
+/// A `kalman` stage of state size `N`, per-point parameters from the stage's config; with `constrain`, the
+/// rigid-pair feedback stage around it.
 fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
     let kind = spec.config.kind();
     let filters = (0..ctx.names.len())
@@ -1356,7 +1603,11 @@ fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Res
                 .map_err(|e| ctx.param_error(kind, point, e))
         })
         .collect::<Result<_, _>>()?;
-    Ok(Built::Causal(Box::new(KalmanStage { filters })))
+    let kalman = KalmanStage { filters };
+    match &kalman_cfg(&spec.config).constrain {
+        Some(c) => Ok(Built::Causal(Box::new(kalman_rigid_stage(kalman, c, spec, ctx)?))),
+        None => Ok(Built::Causal(Box::new(kalman))),
+    }
 }
 
 /// The Kalman parameters of a `kalman` or `rts` stage config.
@@ -1575,6 +1826,12 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                 2 => kalman_de_op::<3>(c, ctx),
                 other => Err(kalman_order_error(other)),
             }
+        }),
+        StageConfig::Rts(c) if c.constrain.is_some() => Err(PipelineError::Stage {
+            stage: ctx.stage,
+            kind,
+            message: "`constrain` is a `kalman` option; offline, follow the smoother with a `bones` stage"
+                .to_owned(),
         }),
         StageConfig::Rts(c) if c.pass_through => Err(PipelineError::Stage {
             stage: ctx.stage,
