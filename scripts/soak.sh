@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Bounded soak of `skelfilt serve`: 16 streams at 500 Hz for 20 s by default; fails on any lost, rejected or
-# reordered frame or on daemon memory growth. Usage: scripts/soak.sh [STREAMS HZ SECONDS]
+# reordered frame or on daemon memory growth; reports (without failing) refined frames the soak client itself lost
+# from its subscriber buffer while it stalled. Usage: scripts/soak.sh [STREAMS HZ SECONDS]
 # SOAK_PROFILE=dev reuses the test build (what scripts/test-all.sh does); the default is a release build.
 # SOAK_PRESET=kalman picks the daemon's preset; SOAK_DAEMON_CPU=0 pins the daemon with `taskset -c 0`. The scale
 # check of docs/daemon-latency.md (after one run of this script has built it; not the build under chrt):

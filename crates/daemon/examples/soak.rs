@@ -13,9 +13,17 @@
 //! notifies the daemon once (iceoryx2 event service) and sleeps on the refined event service until the
 //! next tick.
 //!
-//! Passes (exit 0) when the daemon received and refined every frame sent (no rejection, no sequence gap), this
-//! client received every refined frame, and the daemon's resident memory (sampled from `/proc/PID/statm` once
-//! a second) grew by less than 4 MiB after the first second.
+//! The daemon runs with a soak configuration (written to a temporary file and passed with `--config`): the
+//! defaults except `serve.output_buffer`, which holds a quarter second of refined frames (at least the default
+//! 256), and `serve.max_subscribers = 4`, which keeps the refined service's shared memory small.
+//!
+//! Passes (exit 0) when the daemon received and refined every frame sent (no rejection, no sequence gap, no
+//! publish error), no refined frame reached this client out of order (a sequence number at or below the last
+//! one of its stream), and the daemon's resident memory (sampled from `/proc/PID/statm` once a second) grew by
+//! less than 4 MiB after the first second. Refined frames this client lost from its own subscriber buffer
+//! (forward gaps in a stream's sequence: the client, not the daemon, stalled longer than the buffer holds) are
+//! counted and reported but do not fail the soak: the daemon's output contract for a slow subscriber is to
+//! drop its oldest frames (`output_safe_overflow`), and this soak measures the daemon.
 
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -24,13 +32,37 @@ use skelfilt_daemon::serve::{
     DaemonConfig, EventWaiter, create_node, open_event_service, open_raw_service, open_refined_service,
 };
 use skelfilt_daemon::stats::{cpu_time_of, read_stats, rss_of};
-use skelfilt_daemon::wire::RawFrame;
+use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
 
 fn arg<T: std::str::FromStr>(n: usize, default: T) -> T {
     std::env::args().nth(n).map_or(default, |s| {
         s.parse()
             .unwrap_or_else(|_| panic!("argument {n}: bad value `{s}`"))
     })
+}
+
+/// What this client saw of the refined frames, per stream sequence number.
+#[derive(Default)]
+struct Tally {
+    received: u64,
+    /// A sequence number at or below the last one of its stream.
+    out_of_order: u64,
+    /// Forward gaps: frames this client's subscriber buffer dropped.
+    dropped: u64,
+    last_seq: Vec<Option<u64>>,
+}
+
+impl Tally {
+    fn count(&mut self, r: &RefinedFrame) {
+        self.received += 1;
+        let last = &mut self.last_seq[r.stream_id as usize];
+        match *last {
+            Some(l) if r.seq <= l => self.out_of_order += 1,
+            Some(l) => self.dropped += r.seq - l - 1,
+            None => self.dropped += r.seq,
+        }
+        *last = Some(r.seq);
+    }
 }
 
 #[expect(
@@ -48,7 +80,13 @@ fn main() -> ExitCode {
         .expect("target dir")
         .join("skelfilt");
     let prefix = format!("soak_{}/", std::process::id());
-    let config = DaemonConfig::default().with_prefix(&prefix);
+    let output_buffer = (u64::from(streams) * hz / 4).clamp(256, 65_536);
+    let config_text = format!("[serve]\noutput_buffer = {output_buffer}\nmax_subscribers = 4\n");
+    let config_path = std::env::temp_dir().join(format!("skelfilt_soak_{}.toml", std::process::id()));
+    std::fs::write(&config_path, &config_text).expect("write the soak configuration");
+    let config = DaemonConfig::parse(&config_text, &config_path)
+        .expect("soak configuration")
+        .with_prefix(&prefix);
     let preset = std::env::var("SOAK_PRESET").ok();
     let cpu = std::env::var("SOAK_DAEMON_CPU").ok();
     let mut cmd = if let Some(cpu) = &cpu {
@@ -58,7 +96,8 @@ fn main() -> ExitCode {
     } else {
         Command::new(&bin)
     };
-    cmd.args(["serve", "--service-prefix", &prefix]);
+    cmd.args(["serve", "--service-prefix", &prefix, "--config"])
+        .arg(&config_path);
     if let Some(p) = &preset {
         cmd.args(["--preset", p]);
     }
@@ -89,9 +128,10 @@ fn main() -> ExitCode {
 
     let period = Duration::from_nanos(1_000_000_000 / hz);
     let ticks = hz * seconds;
-    let mut received = 0_u64;
-    let mut last_seq = vec![None::<u64>; streams as usize];
-    let mut out_of_order = 0_u64;
+    let mut tally = Tally {
+        last_seq: vec![None; streams as usize],
+        ..Tally::default()
+    };
     let mut rss = Vec::new();
     let cpu_start = cpu_time_of(&pid);
     let start = Instant::now();
@@ -104,13 +144,7 @@ fn main() -> ExitCode {
         let tick = start + period * u32::try_from(k).expect("ticks fit u32");
         loop {
             while let Ok(Some(s)) = sub.receive() {
-                let r = s.payload();
-                received += 1;
-                let last = &mut last_seq[r.stream_id as usize];
-                if last.is_some_and(|l| r.seq != l + 1) {
-                    out_of_order += 1;
-                }
-                *last = Some(r.seq);
+                tally.count(s.payload());
             }
             let now = Instant::now();
             if now >= tick {
@@ -139,9 +173,9 @@ fn main() -> ExitCode {
     let cpu_end = cpu_time_of(&pid);
     let wall = start.elapsed();
     let end = Instant::now() + Duration::from_secs(1);
-    while Instant::now() < end && received < ticks * u64::from(streams) {
-        while let Ok(Some(_)) = sub.receive() {
-            received += 1;
+    while Instant::now() < end && tally.received + tally.dropped < ticks * u64::from(streams) {
+        while let Ok(Some(s)) = sub.receive() {
+            tally.count(s.payload());
         }
         waiter
             .wait(Duration::from_millis(1))
@@ -151,6 +185,20 @@ fn main() -> ExitCode {
     let stats = read_stats(&config, Duration::from_secs(2)).expect("stats");
     let _ = Command::new("kill").args(["-TERM", &pid]).status();
     let status = child.wait().expect("wait daemon");
+    let _ = std::fs::remove_file(&config_path);
+    // Frames never seen at the tail of a stream are lost too.
+    let tail_missing: u64 = tally
+        .last_seq
+        .iter()
+        .map(|l| l.map_or(ticks, |l| ticks - 1 - l))
+        .sum();
+    let Tally {
+        received,
+        out_of_order,
+        dropped,
+        ..
+    } = tally;
+    let client_dropped = dropped + tail_missing;
 
     let sent = ticks * u64::from(streams);
     let rejected: u64 = stats.rejected.iter().sum::<u64>() + stats.rejected_stream_limit;
@@ -166,10 +214,17 @@ fn main() -> ExitCode {
             .map_or_else(|| "any CPU".to_owned(), |c| format!("CPU {c}"))
     );
     println!(
-        "daemon: in {} out {} rejected {rejected} seq_gaps {} publish_errors {}; client received {received}, \
-         out of order {out_of_order}",
+        "daemon: in {} out {} rejected {rejected} seq_gaps {} publish_errors {}; client (subscriber buffer \
+         {output_buffer}) received {received}, out of order {out_of_order}, lost from its own buffer \
+         {client_dropped}",
         stats.frames_in, stats.frames_out, stats.seq_gaps, stats.publish_errors
     );
+    if client_dropped > 0 {
+        println!(
+            "soak: note: this client stalled longer than its {output_buffer}-frame buffer and lost \
+             {client_dropped} refined frames (the daemon's output contract for a slow subscriber); not a failure"
+        );
+    }
     println!(
         "daemon processing latency us: p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1}",
         stats.latency_p50_ns as f64 / 1e3,
@@ -199,7 +254,7 @@ fn main() -> ExitCode {
         && stats.frames_out == sent
         && rejected == 0
         && stats.seq_gaps == 0
-        && received == sent
+        && stats.publish_errors == 0
         && out_of_order == 0
         && growth < 4 * 1_048_576
         && status.success();

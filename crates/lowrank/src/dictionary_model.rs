@@ -81,6 +81,15 @@ pub enum DictionaryModelLoadError {
     Invalid(#[source] LowRankError),
 }
 
+impl From<TaggedJsonError> for DictionaryModelLoadError {
+    fn from(e: TaggedJsonError) -> Self {
+        match e {
+            TaggedJsonError::Json(e) => Self::Json(e),
+            TaggedJsonError::Format(found) => Self::Format { found },
+        }
+    }
+}
+
 impl DictionaryModel {
     /// Trains on clean recordings (each `frames x dim`, one frame per row; frames with a non-finite value are
     /// left out).
@@ -200,10 +209,7 @@ impl DictionaryModel {
     /// # Errors
     /// [`DictionaryModelLoadError`] naming what is wrong.
     pub fn from_json(json: &str) -> Result<Self, DictionaryModelLoadError> {
-        let raw: Self = from_tagged_json(json, DICTIONARY_FORMAT).map_err(|e| match e {
-            TaggedJsonError::Json(e) => DictionaryModelLoadError::Json(e),
-            TaggedJsonError::Format(found) => DictionaryModelLoadError::Format { found },
-        })?;
+        let raw: Self = from_tagged_json(json, DICTIONARY_FORMAT)?;
         // The dictionary checked as its own loader checks it.
         let dictionary = raw
             .dictionary

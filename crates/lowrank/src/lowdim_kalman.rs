@@ -561,10 +561,7 @@ impl LowDimModel {
     /// # Errors
     /// [`LowDimLoadError`] naming the malformed JSON, the wrong format tag or the inconsistent field.
     pub fn from_json(json: &str) -> Result<Self, LowDimLoadError> {
-        let model: Self = from_tagged_json(json, LOWDIM_FORMAT).map_err(|e| match e {
-            TaggedJsonError::Json(e) => LowDimLoadError::Json(e),
-            TaggedJsonError::Format(found) => LowDimLoadError::Format { found },
-        })?;
+        let model: Self = from_tagged_json(json, LOWDIM_FORMAT)?;
         model.validate().map_err(LowDimLoadError::Invalid)?;
         Ok(model)
     }
@@ -599,6 +596,15 @@ pub(crate) enum TaggedJsonError {
     Json(serde_json::Error),
     /// The `format` tag found differs from the expected one.
     Format(String),
+}
+
+impl From<TaggedJsonError> for LowDimLoadError {
+    fn from(e: TaggedJsonError) -> Self {
+        match e {
+            TaggedJsonError::Json(e) => Self::Json(e),
+            TaggedJsonError::Format(found) => Self::Format { found },
+        }
+    }
 }
 
 /// Parses a model file of type `T` whose `format` field must be `format`. The tag is read first, so another

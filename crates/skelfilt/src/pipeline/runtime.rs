@@ -1,7 +1,7 @@
 //! Built stages: causal ones stepped frame by frame (online and offline alike), offline ones over a whole
 //! [`Motion`].
 
-use skelfilt_filters::{PointFilter, Provenance, ScalarFilter};
+use skelfilt_filters::{PointFilter, PointSample, Provenance, ScalarFilter};
 
 use super::PipelineError;
 use crate::Motion;
@@ -131,6 +131,27 @@ impl<F: ScalarFilter + Send> CausalStage for ScalarStage<F> {
     }
 }
 
+/// Steps one [`PointFilter`] per point over a frame (`J * 3` coordinates), feeding each the point's confidence
+/// (1 when the source has none); `write_flags(filter, sample, point_flags)` writes the point's three flags.
+#[inline]
+pub(crate) fn step_points<F: PointFilter>(
+    filters: &mut [F],
+    t_ns: i64,
+    input: &[f64],
+    confidence: Option<&[f64]>,
+    output: &mut [f64],
+    flags: &mut [Provenance],
+    mut write_flags: impl FnMut(&F, &PointSample, &mut [Provenance]),
+) {
+    for (j, f) in filters.iter_mut().enumerate() {
+        let i = j * 3;
+        let c = confidence.map_or(1.0, |c| c[j]);
+        let s = f.step(t_ns, [input[i], input[i + 1], input[i + 2]], c);
+        output[i..i + 3].copy_from_slice(&s.xyz);
+        write_flags(f, &s, &mut flags[i..i + 3]);
+    }
+}
+
 /// One [`PointFilter`] per point, fed the point's confidence (1 when the source has none).
 pub(crate) struct PointStage<F> {
     filters: Vec<F>,
@@ -163,13 +184,17 @@ impl<F: PointFilter + Send> CausalStage for PointStage<F> {
         output: &mut [f64],
         flags: &mut [Provenance],
     ) {
-        for (j, f) in self.filters.iter_mut().enumerate() {
-            let i = j * 3;
-            let c = confidence.map_or(1.0, |c| c[j]);
-            let s = f.step(t_ns, [input[i], input[i + 1], input[i + 2]], c);
-            output[i..i + 3].copy_from_slice(&s.xyz);
-            flags[i..i + 3].fill(s.flag);
-        }
+        step_points(
+            &mut self.filters,
+            t_ns,
+            input,
+            confidence,
+            output,
+            flags,
+            |_, s, f| {
+                f.fill(s.flag);
+            },
+        );
     }
 
     fn reset(&mut self) {

@@ -25,7 +25,9 @@ use super::learned::{self, DictionaryConfig, LowDimKalmanConfig};
 use super::lowrank::{
     self, NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig,
 };
-use super::runtime::{Built, CausalStage, OfflineStage, PointStage, ScalarStage, StageCounters, combine};
+use super::runtime::{
+    Built, CausalStage, OfflineStage, PointStage, ScalarStage, StageCounters, combine, step_points,
+};
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 use crate::Motion;
 use crate::ops::bones::{
@@ -1114,6 +1116,30 @@ impl CausalStage for RigidStage {
     }
 }
 
+/// Point indices of `given_pairs` (names of the stage's points); `None` when the list is empty, an
+/// [`PipelineError::UnknownPoint`] naming the first name that is not a point.
+fn resolve_given_pairs(
+    ctx: &BuildContext<'_>,
+    kind: &'static str,
+    given: &[[String; 2]],
+) -> Option<Result<Vec<(usize, usize)>, PipelineError>> {
+    if given.is_empty() {
+        return None;
+    }
+    let index = |name: &String| {
+        ctx.names
+            .iter()
+            .position(|n| n == name)
+            .ok_or_else(|| PipelineError::UnknownPoint {
+                stage: ctx.stage,
+                kind,
+                point: name.clone(),
+                known: ctx.names.join(", "),
+            })
+    };
+    Some(given.iter().map(|[a, b]| Ok((index(a)?, index(b)?))).collect())
+}
+
 /// Builds a `bones` stage over `given_pairs`.
 fn given_pairs_stage(
     c: &BonesConfig,
@@ -1128,25 +1154,8 @@ fn given_pairs_stage(
         message,
     };
     let (points, sweeps) = (ctx.names.len(), c.sweeps);
-    let index = |name: &String| {
-        ctx.names
-            .iter()
-            .position(|n| n == name)
-            .ok_or_else(|| PipelineError::UnknownPoint {
-                stage: ctx.stage,
-                kind,
-                point: name.clone(),
-                known: ctx.names.join(", "),
-            })
-    };
-    let pairs = c
-        .given_pairs
-        .iter()
-        .map(|[a, b]| Ok((index(a)?, index(b)?)))
-        .collect::<Result<Vec<_>, PipelineError>>()?;
-    if pairs.is_empty() {
-        return Err(fail("`pairs = \"given\"` needs `given_pairs`".to_owned()));
-    }
+    let pairs = resolve_given_pairs(ctx, kind, &c.given_pairs)
+        .ok_or_else(|| fail("`pairs = \"given\"` needs `given_pairs`".to_owned()))??;
     if *lengths == LengthSource::OnlineMedian {
         let inner = OnlineRigid::given(points, &pairs, sweeps).map_err(|e| fail(e.to_string()))?;
         return Ok(Built::Causal(Box::new(RigidStage(inner))));
@@ -1402,13 +1411,17 @@ impl<const N: usize> CausalStage for KalmanStage<N> {
         output: &mut [f64],
         flags: &mut [Provenance],
     ) {
-        for (j, f) in self.filters.iter_mut().enumerate() {
-            let i = j * 3;
-            let c = confidence.map_or(1.0, |c| c[j]);
-            let s = skelfilt_filters::PointFilter::step(f, t_ns, [input[i], input[i + 1], input[i + 2]], c);
-            output[i..i + 3].copy_from_slice(&s.xyz);
-            flags[i..i + 3].copy_from_slice(&f.axis_flags());
-        }
+        step_points(
+            &mut self.filters,
+            t_ns,
+            input,
+            confidence,
+            output,
+            flags,
+            |f, _, point_flags| {
+                point_flags.copy_from_slice(&f.axis_flags());
+            },
+        );
     }
 
     fn reset(&mut self) {
@@ -1533,27 +1546,8 @@ fn kalman_rigid_stage<const N: usize>(
             ));
         }
         BonePairs::Given => {
-            let index = |name: &String| {
-                ctx.names
-                    .iter()
-                    .position(|n| n == name)
-                    .ok_or_else(|| PipelineError::UnknownPoint {
-                        stage: ctx.stage,
-                        kind,
-                        point: name.clone(),
-                        known: ctx.names.join(", "),
-                    })
-            };
-            let pairs = c
-                .given_pairs
-                .iter()
-                .map(|[a, b]| Ok((index(a)?, index(b)?)))
-                .collect::<Result<Vec<_>, PipelineError>>()?;
-            if pairs.is_empty() {
-                return Err(fail(
-                    "`constrain.pairs = \"given\"` needs `given_pairs`".to_owned(),
-                ));
-            }
+            let pairs = resolve_given_pairs(ctx, kind, &c.given_pairs)
+                .ok_or_else(|| fail("`constrain.pairs = \"given\"` needs `given_pairs`".to_owned()))??;
             OnlineRigid::given(points, &pairs, c.sweeps).map_err(|e| fail(format!("constrain: {e}")))?
         }
         BonePairs::Auto => {
