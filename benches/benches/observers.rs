@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
-use skelfilt_filters::constraints::{project_iterative, project_tree};
+use skelfilt_filters::constraints::{project_iterative, project_iterative_weighted, project_tree};
 use skelfilt_filters::kalman::{Ekf, KalmanParams, MerweParams, SegmentCv, Tobit, TobitParams, Ukf};
 use skelfilt_filters::{ParticleCv, ParticleParams, PointBank, PointFilter, Provenance, VecPointBank};
 
@@ -119,6 +119,22 @@ fn projection(c: &mut Criterion) {
         b.iter(|| {
             frame.copy_from_slice(&signal[(k % FRAMES) * 3 * POINTS..(k % FRAMES + 1) * 3 * POINTS]);
             black_box(project_iterative(black_box(&mut frame), &bones, &lengths, 10));
+            k += 1;
+        });
+    });
+    // The covariance-weighted split (`constrain.weights = "covariance"`), variances varying over points.
+    #[expect(clippy::cast_precision_loss, reason = "small indices")]
+    let variances: Vec<f64> = (0..POINTS).map(|j| 1.0 + (j % 5) as f64).collect();
+    g.bench_function(BenchmarkId::new("iterative_weighted_sweeps", 10), |b| {
+        b.iter(|| {
+            frame.copy_from_slice(&signal[(k % FRAMES) * 3 * POINTS..(k % FRAMES + 1) * 3 * POINTS]);
+            black_box(project_iterative_weighted(
+                black_box(&mut frame),
+                &bones,
+                &lengths,
+                Some(&variances),
+                10,
+            ));
             k += 1;
         });
     });

@@ -61,6 +61,30 @@ fn unknown_key_names_key_stage_and_line() {
         }
         other => panic!("expected a stage error, got {other:?}"),
     }
+    // A bad value of a key with a fixed set of values names that key, not the stage kind.
+    for (src, key, line) in [
+        (
+            "[[stage]]\nkind = \"bones\"\nlengths = \"sometimes\"\n",
+            "lengths",
+            3,
+        ),
+        (
+            "[[stage]]\nkind = \"kalman\"\nconstrain = { velocity = \"fast\" }\n",
+            "velocity",
+            3,
+        ),
+    ] {
+        let err = Pipeline::from_toml(src).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&format!("`{key}`")) && !msg.contains("unknown kind"),
+            "{msg}"
+        );
+        match err {
+            ConfigError::Stage { key: k, line: l, .. } => assert_eq!((k.as_deref(), l), (Some(key), line)),
+            other => panic!("expected a stage error, got {other:?}"),
+        }
+    }
     // Top-level keys are checked too.
     let err = Pipeline::from_toml("nmae = \"x\"\n[[stage]]\nkind = \"ema\"\n").unwrap_err();
     assert!(

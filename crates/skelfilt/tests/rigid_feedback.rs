@@ -93,6 +93,13 @@ fn velocity_shift_and_given_pairs_run() {
     }
 }
 
+/// Whether `word` occurs in `msg` as a whole word (not inside `relative_velocity`).
+fn names_word(msg: &str, word: &str) -> bool {
+    let ident = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    msg.match_indices(word)
+        .any(|(i, _)| !msg[..i].ends_with(ident) && !msg[i + word.len()..].starts_with(ident))
+}
+
 #[test]
 fn bad_constrain_keys_are_errors_naming_the_key() {
     let truth = rigid_segments(7).slice_frames(0, 200);
@@ -100,6 +107,7 @@ fn bad_constrain_keys_are_errors_naming_the_key() {
         ("[stage.constrain]\nsweps = 3\n", "sweps"),
         ("[stage.constrain]\nvelocity = \"fast\"\n", "velocity"),
         ("[stage.constrain]\nfeedback = 1.5\n", "feedback"),
+        ("[stage.constrain]\nweights = \"heavy\"\n", "weights"),
         ("[stage.constrain]\npartners = 0\n", "partners"),
         ("[stage.constrain]\npairs = \"given\"\n", "given_pairs"),
         (
@@ -121,7 +129,9 @@ fn bad_constrain_keys_are_errors_naming_the_key() {
             Err(e) => e.to_string(),
             Ok(p) => p.run_offline(&truth).unwrap_err().to_string(),
         };
-        assert!(msg.contains(says), "{bad}: {msg}");
+        // The key's own name, not a word of the list of stage kinds (`relative_velocity`).
+        assert!(names_word(&msg, says), "{bad}: {msg}");
+        assert!(!msg.contains("unknown kind"), "{bad}: {msg}");
     }
     let rts = KALMAN.replace("\"kalman\"", "\"rts\"");
     let msg = Pipeline::from_toml(&format!("{rts}[stage.constrain]\n"))
@@ -130,4 +140,59 @@ fn bad_constrain_keys_are_errors_naming_the_key() {
         .unwrap_err()
         .to_string();
     assert!(msg.contains("constrain"), "{msg}");
+}
+
+/// `truth` with Gaussian noise of 10 mm / sqrt(c) per coordinate, where each point's confidence `c` is 1 or
+/// 0.04 (50 mm noise) in blocks of 40 frames, drawn independently per point and block; the confidences are
+/// set on the motion.
+fn noisy_with_confidence(truth: &Motion, seed: u64) -> Motion {
+    let mut rng = skelfilt_testkit::Lcg(seed);
+    let (frames, points) = (truth.frames(), truth.points());
+    let blocks = frames.div_ceil(40);
+    let low: Vec<bool> = (0..blocks * points).map(|_| rng.unit() < 0.3).collect();
+    let confidence: Vec<f64> = (0..frames * points)
+        .map(|i| {
+            if low[(i / points / 40) * points + i % points] {
+                0.04
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut noisy = truth.clone();
+    for (i, v) in noisy.positions_mut().iter_mut().enumerate() {
+        *v += 10.0 / confidence[i / 3].sqrt() * rng.normal();
+    }
+    noisy.set_confidence(Some(confidence)).unwrap();
+    noisy
+}
+
+#[test]
+fn covariance_weights_move_the_uncertain_points() {
+    // Points measured at low confidence (large measurement variance, so a large posterior variance) beside
+    // well-measured ones: splitting each pair's correction by the filters' position variances (the
+    // minimum-variance projection) moves the uncertain points more and beats the equal split.
+    let truth = rigid_segments(8);
+    let table = |weights: &str| {
+        Pipeline::from_toml(&format!(
+            "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.010\nbandwidth_hz = 8\n\
+             [stage.constrain]\ndiscover = \"1 s\"\nweights = \"{weights}\"\n"
+        ))
+        .unwrap()
+    };
+    let (equal, weighted) = (table("equal"), table("covariance"));
+    assert_eq!(weighted.lookahead_frames(), Some(0));
+    let late = |m: &Motion| m.slice_frames(200, 600);
+    let (mut sum_equal, mut sum_weighted) = (0.0, 0.0);
+    for seed in [3, 4, 5] {
+        let noisy = noisy_with_confidence(&truth, seed);
+        let a = equal.run_offline(&noisy).unwrap().motion;
+        let b = weighted.run_offline(&noisy).unwrap().motion;
+        let (ea, eb) = (mpjpe(&late(&a), &late(&truth)), mpjpe(&late(&b), &late(&truth)));
+        eprintln!("seed {seed}: equal split {ea:.3} mm, covariance split {eb:.3} mm");
+        sum_equal += ea;
+        sum_weighted += eb;
+    }
+    // Measured: 0.966 of the equal split over the three seeds.
+    assert!(sum_weighted < 0.98 * sum_equal, "{sum_weighted} vs {sum_equal}");
 }

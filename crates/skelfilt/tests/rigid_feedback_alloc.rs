@@ -1,5 +1,6 @@
 //! Proves the `kalman` stage with `constrain` (rigid-pair feedback) never allocates once built: through the
-//! warm-up, the discoveries of the pairs, with the unconstrained reference filters and with velocity feedback.
+//! warm-up, the discoveries of the pairs, with the unconstrained reference filters, with velocity feedback
+//! and with the covariance-weighted split.
 
 use skelfilt::Units;
 use skelfilt::pipeline::{Pipeline, StreamLayout};
@@ -41,6 +42,7 @@ fn kalman_with_rigid_feedback_does_not_allocate() {
     for table in [
         "discover = 50\n",
         "discover = 50\nvelocity = \"shift\"\nlearn = \"output\"\n",
+        "discover = 50\nweights = \"covariance\"\n",
     ] {
         let pipe = Pipeline::from_toml(&format!(
             "[[stage]]\nkind = \"kalman\"\ngate_probability = 0.999\n[stage.constrain]\n{table}"

@@ -135,6 +135,21 @@ pub fn project_tree(frame: &mut [f64], original: &mut [f64], bones: &[(usize, us
     }
 }
 
+/// The share of a bone's correction its parent end takes, given the two ends' variances (see
+/// [`project_iterative_weighted`]).
+fn parent_share(wp: f64, wc: f64) -> f64 {
+    if !(wp >= 0.0 && wc >= 0.0) {
+        return 0.5;
+    }
+    match (wp.is_infinite(), wc.is_infinite()) {
+        (true, false) => 1.0,
+        (false, true) => 0.0,
+        (false, false) if wp + wc > 0.0 => wp / (wp + wc),
+        // Both infinite or both zero.
+        _ => 0.5,
+    }
+}
+
 /// Projects a frame onto the bone lengths by `sweeps` Gauss-Seidel passes over all bones, each moving both
 /// ends symmetrically along the bone (the distance-constraint projection of position-based dynamics; Müller,
 /// Heidelberger, Hennix & Ratcliff, "Position based dynamics", JVRIP 2007, section 3.3, equal masses):
@@ -151,11 +166,49 @@ pub fn project_tree(frame: &mut [f64], original: &mut [f64], bones: &[(usize, us
 /// If `lengths` and `bones` differ in length or an index is out of range (caller bugs).
 #[track_caller]
 pub fn project_iterative(frame: &mut [f64], bones: &[(usize, usize)], lengths: &[f64], sweeps: usize) -> f64 {
+    project_iterative_weighted(frame, bones, lengths, None, sweeps)
+}
+
+/// [`project_iterative`] with one weight per point, the variance of its position: each bone's correction is
+/// split between its ends in proportion to their variances, so a well-measured point moves little and an
+/// uncertain one (predicted through a gap, measured at low confidence) takes most of the correction. For one
+/// bone this is the minimum-variance projection of an estimate onto the constraint (`W = P^-1` in Simon &
+/// Chia, "Kalman filtering with state equality constraints", IEEE Trans. Aerospace and Electronic Systems
+/// 38(1), 2002) with isotropic point covariances `w_p I`, `w_c I`; position-based dynamics with inverse masses
+/// `w` (Müller et al. 2007, section 3.3):
+///
+/// ```text
+/// d = c - p,   r = (|d| - L) / |d|,   p <- p + r d w_p / (w_p + w_c),   c <- c - r d w_c / (w_p + w_c)
+/// ```
+///
+/// `weights = None` is the equal split of [`project_iterative`]. A bone whose two weights are both 0, both
+/// infinite or not comparable (`NaN`, negative) is split equally; one infinite weight takes the whole
+/// correction. Returns the largest remaining `| |d| - L |` after the last sweep.
+///
+/// # Panics
+/// If `lengths` and `bones` differ in length, `weights` has fewer values than there are points, or an index is
+/// out of range (caller bugs).
+#[track_caller]
+pub fn project_iterative_weighted(
+    frame: &mut [f64],
+    bones: &[(usize, usize)],
+    lengths: &[f64],
+    weights: Option<&[f64]>,
+    sweeps: usize,
+) -> f64 {
     assert_eq!(
         bones.len(),
         lengths.len(),
         "project_iterative: one length per bone"
     );
+    if let Some(w) = weights {
+        assert!(
+            3 * w.len() >= frame.len(),
+            "project_iterative_weighted: {} weights for {} points",
+            w.len(),
+            frame.len() / 3
+        );
+    }
     for _ in 0..sweeps {
         for (&(p, c), &l) in bones.iter().zip(lengths) {
             let (pp, cc) = (point(frame, p), point(frame, c));
@@ -167,10 +220,11 @@ pub fn project_iterative(frame: &mut [f64], bones: &[(usize, usize)], lengths: &
             if n <= 0.0 {
                 continue;
             }
-            let e = (n - l) / (2.0 * n);
+            let share = weights.map_or(0.5, |w| parent_share(w[p], w[c]));
+            let r = (n - l) / n;
             for a in 0..3 {
-                frame[3 * p + a] += e * d[a];
-                frame[3 * c + a] -= e * d[a];
+                frame[3 * p + a] += share * r * d[a];
+                frame[3 * c + a] -= (1.0 - share) * r * d[a];
             }
         }
     }

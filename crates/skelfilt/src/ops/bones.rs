@@ -5,7 +5,9 @@
 //! place, offline over the whole recording or online from the first frames ([`OnlineRigid`]).
 
 use skelfilt_filters::Provenance;
-use skelfilt_filters::constraints::{RunningMedian, bone_length, project_iterative, project_tree};
+use skelfilt_filters::constraints::{
+    RunningMedian, bone_length, project_iterative, project_iterative_weighted, project_tree,
+};
 
 use crate::Motion;
 
@@ -969,28 +971,39 @@ impl PairConstraint {
     /// If `frame` or `flags` is not `3 x points` long (a caller bug).
     #[track_caller]
     pub fn apply_frame(&mut self, frame: &mut [f64], flags: &mut [Provenance]) {
-        self.apply_frame_from(None, frame, flags);
+        self.apply_frame_from(None, None, frame, flags);
     }
 
     /// As [`PairConstraint::apply_frame`], with the lengths learned and the gate checked on `reference` (the
-    /// same points unconstrained) instead of `frame`, or on `frame` when `None`.
+    /// same points unconstrained) instead of `frame`, or on `frame` when `None`; with `weights` (one position
+    /// variance per point) the corrections are split by variance ([`project_iterative_weighted`]).
     #[track_caller]
-    fn apply_frame_from(&mut self, reference: Option<&[f64]>, frame: &mut [f64], flags: &mut [Provenance]) {
+    fn apply_frame_from(
+        &mut self,
+        reference: Option<&[f64]>,
+        weights: Option<&[f64]>,
+        frame: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
         assert!(
             frame.len() == 3 * self.points
                 && flags.len() == frame.len()
-                && reference.is_none_or(|r| r.len() == frame.len()),
-            "PairConstraint::apply_frame: expected {} values, flags and reference values, got {}, {} and {:?}",
+                && reference.is_none_or(|r| r.len() == frame.len())
+                && weights.is_none_or(|w| w.len() == self.points),
+            "PairConstraint::apply_frame: expected {} values, flags and reference values and {} weights, got {}, \
+             {}, {:?} and {:?}",
             3 * self.points,
+            self.points,
             frame.len(),
             flags.len(),
-            reference.map(<[f64]>::len)
+            reference.map(<[f64]>::len),
+            weights.map(<[f64]>::len)
         );
         let seen = reference.unwrap_or(frame);
         self.learn(seen);
         self.gate(seen);
         self.before.copy_from_slice(frame);
-        project_iterative(frame, &self.pairs, &self.active, self.sweeps);
+        project_iterative_weighted(frame, &self.pairs, &self.active, weights, self.sweeps);
         for ((f, b), fl) in frame.iter().zip(&self.before).zip(flags.iter_mut()) {
             if f.to_bits() != b.to_bits() && *fl == Provenance::Measured {
                 *fl = Provenance::Filtered;
@@ -1113,7 +1126,7 @@ impl OnlineRigid {
     /// If `frame` or `flags` is not `3 x points` long (a caller bug).
     #[track_caller]
     pub fn apply_frame(&mut self, frame: &mut [f64], flags: &mut [Provenance]) {
-        self.apply_frame_from(None, frame, flags);
+        self.apply_frame_from(None, None, frame, flags);
     }
 
     /// Projects `frame` onto the pairs found, and the lengths learned, in `reference`: the same points
@@ -1134,11 +1147,40 @@ impl OnlineRigid {
             frame.len(),
             "OnlineRigid::apply_frame_with_reference: reference and frame differ in length"
         );
-        self.apply_frame_from(Some(reference), frame, flags);
+        self.apply_frame_from(Some(reference), None, frame, flags);
+    }
+
+    /// As [`OnlineRigid::apply_frame_with_reference`] (or [`OnlineRigid::apply_frame`] with `reference =
+    /// None`), splitting each pair's correction by the position variances of its ends, `weights` (one per
+    /// point; see [`project_iterative_weighted`]): the minimum-variance projection of a filter's estimate.
+    /// Does not allocate.
+    ///
+    /// # Panics
+    /// If `reference`, `frame` or `flags` is not `3 x points` long or `weights` not `points` long (a caller
+    /// bug).
+    #[track_caller]
+    pub fn apply_frame_weighted(
+        &mut self,
+        reference: Option<&[f64]>,
+        weights: &[f64],
+        frame: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        assert!(
+            reference.is_none_or(|r| r.len() == frame.len()),
+            "OnlineRigid::apply_frame_weighted: reference and frame differ in length"
+        );
+        self.apply_frame_from(reference, Some(weights), frame, flags);
     }
 
     #[track_caller]
-    fn apply_frame_from(&mut self, reference: Option<&[f64]>, frame: &mut [f64], flags: &mut [Provenance]) {
+    fn apply_frame_from(
+        &mut self,
+        reference: Option<&[f64]>,
+        weights: Option<&[f64]>,
+        frame: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
         if let Some(finder) = self.finder.as_mut()
             && self.kept_frames < self.discover_frames
         {
@@ -1174,7 +1216,7 @@ impl OnlineRigid {
             }
         }
         if self.state == OnlineState::Constraining {
-            self.constraint.apply_frame_from(reference, frame, flags);
+            self.constraint.apply_frame_from(reference, weights, frame, flags);
         }
     }
 

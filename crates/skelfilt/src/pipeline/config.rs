@@ -140,9 +140,17 @@ fn key_of(message: &str, src: &str, span: Option<&core::ops::Range<usize>>) -> O
             return Some(rest[..end].to_owned());
         }
     }
-    let text = span.and_then(|s| src.get(s.clone()))?.trim();
+    let span = span?;
+    let text = src.get(span.clone())?.trim();
     let ident = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
-    (!text.is_empty() && text.chars().all(ident)).then(|| text.to_owned())
+    if !text.is_empty() && text.chars().all(ident) {
+        return Some(text.to_owned());
+    }
+    // A bad value (`velocity = "fast"`): the key written before its `=`.
+    let before = src.get(..span.start)?.trim_end().strip_suffix('=')?.trim_end();
+    let start = before.rfind(|c: char| !ident(c)).map_or(0, |i| i + 1);
+    let key = &before[start..];
+    (!key.is_empty()).then(|| key.to_owned())
 }
 
 impl PipelineConfig {
@@ -328,7 +336,9 @@ fn deserialize_stage(
     StageConfig::deserialize(de).map_err(|e| {
         let span = e.span();
         let message = e.message().to_owned();
-        if message.starts_with("unknown variant") {
+        // The stage kind itself is the outer variant; an unknown variant of a key inside the stage (say
+        // `velocity = "fast"`) is that key's error, below.
+        if message.starts_with(&format!("unknown variant `{kind}`")) {
             if StageConfig::LOWRANK_KINDS.contains(&kind) || StageConfig::LEARNED_KINDS.contains(&kind) {
                 return (
                     Some("kind".into()),
@@ -348,6 +358,11 @@ fn deserialize_stage(
         }
         let key = key_of(&message, src, span.as_ref());
         let at = span.map_or(table_span.start, |s| s.start);
+        // The reason names the key (`velocity = "fast"` says only "unknown variant `fast`").
+        let message = match &key {
+            Some(k) if !message.contains(&format!("`{k}`")) => format!("key `{k}`: {message}"),
+            _ => message,
+        };
         (key, at, message)
     })
 }

@@ -696,6 +696,19 @@ pub enum FeedbackVelocity {
     Shift,
 }
 
+/// How a constrained `kalman` stage splits each pair's correction between its two points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedbackWeights {
+    /// Half to each end (default): the unweighted projection, `W = I`.
+    #[default]
+    Equal,
+    /// In proportion to each point's position variance in its filter (the mean of the three axes' `P[0][0]`):
+    /// the minimum-variance projection, `W = P^-1`, with isotropic point covariances, so a point predicted
+    /// through a gap or measured at low confidence takes most of the correction.
+    Covariance,
+}
+
 /// The `constrain` table of a `kalman` stage: estimate projection with feedback (Simon & Chia 2002, "Kalman
 /// filtering with state equality constraints", IEEE TAES 38(1); Simon 2010, IET CTA 4(8)). After each
 /// frame's update the filtered positions are projected onto rigid-pair lengths, as the online `bones` stage
@@ -706,8 +719,11 @@ pub enum FeedbackVelocity {
 /// x_hat+ = argmin |x - x_hat|  subject to  |x_i - x_j| = l_ij  for each rigid pair (i, j)
 /// ```
 ///
-/// (an unweighted projection, `W = I`, solved by [`skelfilt_filters::constraints::project_iterative`]); the
-/// covariances are kept. The output is the projected positions. Causal, look-ahead 0.
+/// (with `weights = "equal"` an unweighted projection, `W = I`, solved by
+/// [`skelfilt_filters::constraints::project_iterative`]; with `weights = "covariance"` the minimum-variance
+/// one, `W = P^-1` with each point's covariance taken isotropic,
+/// [`skelfilt_filters::constraints::project_iterative_weighted`]); the covariances are kept. The output is the
+/// projected positions. Causal, look-ahead 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KalmanConstraintConfig {
@@ -732,6 +748,8 @@ pub struct KalmanConstraintConfig {
     /// Fraction of the projection's correction written back into the states, `[0, 1]` (1: the full
     /// projection; 0: none, the output is then that of a `bones` stage after the filter).
     pub feedback: f64,
+    /// `"equal"` (default) or `"covariance"` (see [`FeedbackWeights`]).
+    pub weights: FeedbackWeights,
 }
 
 /// What the pairs and lengths of a constrained `kalman` stage are learned from.
@@ -759,6 +777,7 @@ impl Default for KalmanConstraintConfig {
             velocity: FeedbackVelocity::Keep,
             learn: FeedbackLearn::Unconstrained,
             feedback: 1.0,
+            weights: FeedbackWeights::Equal,
         }
     }
 }
@@ -1447,6 +1466,8 @@ struct KalmanRigidStage<const N: usize> {
     shadow: Option<(KalmanStage<N>, Vec<f64>, Vec<Provenance>)>,
     // The filters' output before the projection.
     before: Vec<f64>,
+    // Each point's position variance (`weights = "covariance"`).
+    variances: Option<Vec<f64>>,
     shift_velocity: bool,
     feedback: f64,
     last_t_ns: Option<i64>,
@@ -1463,12 +1484,22 @@ impl<const N: usize> CausalStage for KalmanRigidStage<N> {
     ) {
         self.kalman.step(t_ns, input, confidence, output, flags);
         self.before.copy_from_slice(output);
-        match &mut self.shadow {
+        let reference = match &mut self.shadow {
             Some((shadow, reference, reference_flags)) => {
                 shadow.step(t_ns, input, confidence, reference, reference_flags);
-                self.rigid.apply_frame_with_reference(reference, output, flags);
+                Some(reference.as_slice())
             }
-            None => self.rigid.apply_frame(output, flags),
+            None => None,
+        };
+        match (&mut self.variances, reference) {
+            (Some(v), reference) => {
+                for (v, f) in v.iter_mut().zip(&self.kalman.filters) {
+                    *v = f.axis_covariances().iter().map(|p| p[(0, 0)]).sum::<f64>() / 3.0;
+                }
+                self.rigid.apply_frame_weighted(reference, v, output, flags);
+            }
+            (None, Some(reference)) => self.rigid.apply_frame_with_reference(reference, output, flags),
+            (None, None) => self.rigid.apply_frame(output, flags),
         }
         #[expect(clippy::cast_precision_loss, reason = "frame intervals are far below 2^52 ns")]
         let gain = match self.last_t_ns {
@@ -1578,6 +1609,7 @@ fn kalman_rigid_stage<const N: usize>(
         rigid,
         shadow,
         before: vec![0.0; 3 * points],
+        variances: (c.weights == FeedbackWeights::Covariance).then(|| vec![0.0; points]),
         shift_velocity: c.velocity == FeedbackVelocity::Shift,
         feedback: c.feedback,
         last_t_ns: None,
