@@ -4,6 +4,7 @@
 //!   (51-column) frame, window `W` in {20, 60, 240}, for SVT, SoftImpute (both with the default Gram-matrix SVD)
 //!   and RPCA (faer's SVD); `soft_impute_faer_svd/20` and `rpca_gram_svd/20` swap the SVD algorithm; the signal is the shared
 //!   noisy test signal (rank 2 plus noise) with two points knocked out in recurring runs of 12 and 7 frames.
+//! * `lowrank/push/svt_noisy/20`: SVT for noisy data (`SvtParams::noise` at the Gavish-Donoho noise level).
 //! * `lowrank/push_complete/tsvd/<W>`: the same push for truncated SVD (rank 2) of the complete signal: one SVD
 //!   per frame, the floor under every iterative method.
 //! * `lowrank/push/{svt,soft_impute,rpca}_subspace_svd/<W>`, `W` in {20, 60}: the same pushes with
@@ -154,6 +155,14 @@ fn streaming(c: &mut Criterion) {
             hankel_depth: 1,
         };
         bench_push::<SvtWorkspace>(c, "push", "svt", shape, &svt());
+        if window == 20 {
+            // SVT for noisy data: the noise bound at the window's Gavish-Donoho noise level.
+            let noisy = SvtParams {
+                noise: Some(Threshold::GavishDonoho(1.0)),
+                ..svt()
+            };
+            bench_push::<SvtWorkspace>(c, "push", "svt_noisy", shape, &noisy);
+        }
         bench_push::<SoftImputeWorkspace>(c, "push", "soft_impute", shape, &soft());
         bench_push::<RpcaWorkspace>(c, "push", "rpca", shape, &rpca());
     }

@@ -30,6 +30,15 @@ pub struct SvtParams {
     pub stopping: Stopping,
     /// Return observed entries unchanged instead of their low-rank estimate.
     pub keep_observed: bool,
+    /// Noise on the observed entries: `None` (default) is exact completion (`P_Omega(X) = P_Omega(M)`, the
+    /// paper's Algorithm 1); `Some(sigma)` relaxes the constraint to `||P_Omega(X - M)||_F <= eps` with
+    /// `eps = sigma sqrt(|Omega|)`, solved by the same iteration with a projection onto a cone (Cai, Candes &
+    /// Shen 2010, section 3.2, eq. (3.13)): SVT for noisy data, whose observed entries are denoised instead of
+    /// reproduced. `sigma` is the per-entry standard deviation: [`Threshold::Absolute`] in the data's units,
+    /// [`Threshold::Relative`] a fraction of the observed entries' RMS, [`Threshold::GavishDonoho`] a multiple
+    /// of the noise level estimated from the singular values of the filled window (`edge / (sqrt m + sqrt n)`,
+    /// see [`crate::gavish_donoho_soft_threshold`]).
+    pub noise: Option<Threshold>,
     /// How the SVD of each iteration is computed.
     pub svd: SvdAlgorithm,
     /// Parallelism of the SVD and products.
@@ -43,6 +52,7 @@ impl Default for SvtParams {
             step: None,
             stopping: Stopping::new(2000, 1e-4),
             keep_observed: false,
+            noise: None,
             svd: SvdAlgorithm::Gram,
             par: Par::Seq,
         }
@@ -57,6 +67,9 @@ impl SvtParams {
     pub fn validate(&self) -> Result<(), LowRankError> {
         if let Some(tau) = self.tau {
             tau.validate("tau")?;
+        }
+        if let Some(noise) = self.noise {
+            noise.validate("noise")?;
         }
         if let Some(step) = self.step {
             check(
@@ -90,11 +103,24 @@ pub struct Completion {
 /// (Cai, Candes & Shen 2010, "A singular value thresholding algorithm for matrix completion", SIAM J. Optim.
 /// 20(4), Algorithm 1 with the kicking start of section 5.1.2.) A warm start skips the kick and continues from
 /// the stored `Y`.
+///
+/// With [`SvtParams::noise`] the constraint is `||P_Omega(X - M)||_F <= eps` and the dual step carries a scalar
+/// `s` projected with `Y` onto the cone `K = {(y, s) : ||y||_F <= s}` (the paper's eq. (3.13)):
+///
+/// ```text
+/// (Y^k, s^k) = P_K((Y^{k-1}, s^{k-1}) + delta (P_Omega(M - X^k), -eps)),   s^0 = ||Y^0||_F
+/// P_K(y, s) = (y, s)                              if ||y|| <= s
+///           = (0, 0)                              if ||y|| <= -s
+///           = (||y|| + s) / 2 * (y / ||y||, 1)    otherwise
+/// stop when (||P_Omega(X^k - M)||_F - eps)_+ / ||P_Omega(M)||_F <= tolerance
+/// ```
 #[derive(Debug)]
 pub struct SvtWorkspace {
     params: SvtParams,
     svd: SvdScratch,
     y: Mat<f64>,
+    // The cone's scalar `s` (noisy SVT only).
+    s: f64,
 }
 
 impl SvtWorkspace {
@@ -108,6 +134,7 @@ impl SvtWorkspace {
             params: *params,
             svd: SvdScratch::with_algorithm(rows, cols, params.par, params.svd),
             y: Mat::zeros(rows, cols),
+            s: 0.0,
         })
     }
 
@@ -126,6 +153,47 @@ impl SvtWorkspace {
         out: MatMut<'_, f64>,
     ) -> Result<Solution, LowRankError> {
         self.solve(data, mask, out, false)
+    }
+
+    /// The dual variable's start: a warm start keeps `Y` on the observed entries; a cold one kicks it to
+    /// `k_0 delta P_Omega(M)` (section 5.1.2), with the cone's scalar on the cone's edge.
+    fn start_dual(
+        &mut self,
+        data: MatRef<'_, f64>,
+        mask: &Mask,
+        tau: f64,
+        delta: f64,
+        observed_norm: f64,
+        warm: bool,
+    ) -> Result<(), LowRankError> {
+        let (rows, cols) = (data.nrows(), data.ncols());
+        if warm {
+            // Y lives on Omega only.
+            for j in 0..cols {
+                for i in 0..rows {
+                    if !mask.get(i, j) {
+                        self.y[(i, j)] = 0.0;
+                    }
+                }
+            }
+        } else {
+            for j in 0..cols {
+                for i in 0..rows {
+                    self.y[(i, j)] = if mask.get(i, j) { data[(i, j)] } else { 0.0 };
+                }
+            }
+            self.svd.compute(self.y.as_ref())?;
+            let spectral = self.svd.values()[0];
+            let k0 = (tau / (delta * spectral)).ceil().max(0.0);
+            for j in 0..cols {
+                for i in 0..rows {
+                    self.y[(i, j)] *= k0 * delta;
+                }
+            }
+            // On the cone's edge.
+            self.s = k0 * delta * observed_norm;
+        }
+        Ok(())
     }
 }
 
@@ -152,27 +220,44 @@ impl WindowMethod for SvtWorkspace {
         );
         mask.validate(data)?;
         let observed_norm = frobenius_masked(data, mask);
+        // The noise edge of the window filled with the warm start or the column means, computed once if a
+        // Gavish-Donoho threshold asks for it.
+        let mut edge = None;
+        let mut noise_edge = || -> Result<f64, LowRankError> {
+            if let Some(e) = edge {
+                return Ok(e);
+            }
+            let mut start = estimate.rb_mut();
+            if warm {
+                method::keep_observed(data, mask, start.rb_mut());
+            } else {
+                method::mean_fill(data, mask, start.rb_mut())?;
+            }
+            self.svd.compute(start.as_ref())?;
+            let e = gavish_donoho_soft_threshold(self.svd.values(), rows, cols);
+            edge = Some(e);
+            Ok(e)
+        };
         let tau = match self.params.tau {
             None => observed_norm,
+            Some(t) => t.resolve(observed_norm, &mut noise_edge)?,
+        };
+        let observed = mask.count_observed() as f64;
+        // eps = sigma sqrt(|Omega|); a relative sigma is a fraction of the observed RMS, ||P_Omega(M)|| / sqrt(|Omega|).
+        let eps = match self.params.noise {
+            None => 0.0,
+            Some(Threshold::Relative(f)) => f * observed_norm,
             Some(t) => {
-                let svd = &mut self.svd;
-                let mut start = estimate.rb_mut();
-                t.resolve(observed_norm, || {
-                    // The noise edge of the window filled with the warm start or the column means.
-                    if warm {
-                        method::keep_observed(data, mask, start.rb_mut());
-                    } else {
-                        method::mean_fill(data, mask, start.rb_mut())?;
-                    }
-                    svd.compute(start.as_ref())?;
-                    Ok(gavish_donoho_soft_threshold(svd.values(), rows, cols))
-                })?
+                let sigma = t.resolve(observed_norm, || {
+                    Ok(noise_edge()? / ((rows as f64).sqrt() + (cols as f64).sqrt()))
+                })?;
+                sigma * observed.sqrt()
             }
         };
         let delta = self
             .params
             .step
-            .unwrap_or_else(|| 1.2 * (rows * cols) as f64 / mask.count_observed() as f64);
+            .unwrap_or_else(|| 1.2 * (rows * cols) as f64 / observed);
         if observed_norm == 0.0 {
             estimate.fill(0.0);
             return Ok(Solution {
@@ -181,31 +266,8 @@ impl WindowMethod for SvtWorkspace {
                 rank: 0,
             });
         }
-        if warm {
-            // Y lives on Omega only.
-            for j in 0..cols {
-                for i in 0..rows {
-                    if !mask.get(i, j) {
-                        self.y[(i, j)] = 0.0;
-                    }
-                }
-            }
-        } else {
-            for j in 0..cols {
-                for i in 0..rows {
-                    self.y[(i, j)] = if mask.get(i, j) { data[(i, j)] } else { 0.0 };
-                }
-            }
-            self.svd.compute(self.y.as_ref())?;
-            let spectral = self.svd.values()[0];
-            let k0 = (tau / (delta * spectral)).ceil().max(0.0);
-            for j in 0..cols {
-                for i in 0..rows {
-                    self.y[(i, j)] *= k0 * delta;
-                }
-            }
-        }
-        let (svd, y) = (&mut self.svd, &mut self.y);
+        self.start_dual(data, mask, tau, delta, observed_norm, warm)?;
+        let (svd, y, cone) = (&mut self.svd, &mut self.y, &mut self.s);
         method::iterate(
             self.params.stopping,
             self.params.keep_observed,
@@ -222,6 +284,9 @@ impl WindowMethod for SvtWorkspace {
                             }
                         }
                     }
+                    if eps > 0.0 {
+                        project_onto_cone(y.as_mut(), cone, delta * eps);
+                    }
                 }
                 let rank = svd.shrink(y.as_ref(), tau, estimate.rb_mut())?;
                 let mut sum = 0.0;
@@ -233,7 +298,7 @@ impl WindowMethod for SvtWorkspace {
                         }
                     }
                 }
-                Ok(Step::new(sum.sqrt() / observed_norm, rank))
+                Ok(Step::new((sum.sqrt() - eps).max(0.0) / observed_norm, rank))
             },
         )
     }
@@ -245,6 +310,29 @@ impl WindowMethod for SvtWorkspace {
     fn keeps_observed(&self) -> bool {
         self.params.keep_observed
     }
+}
+
+/// `(y, s) <- P_K(y, s - step)` for the cone `K = {(y, s) : ||y||_F <= s}` (see [`SvtWorkspace`]); `y` is zero
+/// off the observed entries, so its norm is that of `P_Omega(y)`.
+fn project_onto_cone(mut y: MatMut<'_, f64>, s: &mut f64, step: f64) {
+    *s -= step;
+    let norm = y.norm_l2();
+    if norm <= *s {
+        return;
+    }
+    if norm <= -*s {
+        y.fill(0.0);
+        *s = 0.0;
+        return;
+    }
+    let c = 0.5 * (norm + *s);
+    let scale = c / norm;
+    for j in 0..y.ncols() {
+        for i in 0..y.nrows() {
+            y[(i, j)] *= scale;
+        }
+    }
+    *s = c;
 }
 
 /// SVT completion of `data` (missing where `mask` is `false`); allocates its workspace and output.

@@ -110,6 +110,13 @@ fn centred_gavish_donoho_push_does_not_allocate() {
         keep_observed: true,
         ..SvtParams::default()
     };
+    // SVT for noisy data: the noise bound at the window's Gavish-Donoho noise level.
+    let svt_noisy = SvtParams {
+        tau: Some(Threshold::GavishDonoho(1.0)),
+        noise: Some(Threshold::GavishDonoho(1.0)),
+        stopping: Stopping::new(5000, 1e-3),
+        ..SvtParams::default()
+    };
     let rpca = RpcaParams {
         lambda: Some(0.03),
         stopping: Stopping::new(1000, 1e-6),
@@ -119,6 +126,7 @@ fn centred_gavish_donoho_push_does_not_allocate() {
         for (name, (allocations, filled)) in [
             ("soft_impute", count::<Centred<SoftImputeWorkspace>>(shape, &soft)),
             ("svt", count::<Centred<SvtWorkspace>>(shape, &svt)),
+            ("svt_noisy", count::<Centred<SvtWorkspace>>(shape, &svt_noisy)),
             ("rpca", count::<Centred<RpcaWorkspace>>(shape, &rpca)),
         ] {
             assert_eq!(allocations, 0, "{name} {shape:?}");

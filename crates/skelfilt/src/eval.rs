@@ -446,6 +446,13 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"svt\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\ntau_gd = 1.0\n\
          tolerance = 1e-3\nkeep_observed = true\n",
     ),
+    // SVT for noisy data (Cai, Candes & Shen 2010, eq. (3.13)): the constraint relaxed to the window's
+    // Gavish-Donoho noise level, so observed entries are denoised instead of reproduced.
+    (
+        "svt_noisy_w20h5",
+        "[[stage]]\nkind = \"svt\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\ntau_gd = 1.0\n\
+         tolerance = 1e-3\nnoise_gd = 1.0\n",
+    ),
     (
         "soft_impute_w20h5",
         "[[stage]]\nkind = \"soft_impute\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\nlambda_gd = 1.0\n",

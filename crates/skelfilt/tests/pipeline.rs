@@ -681,6 +681,12 @@ fn windowed_low_rank_stages_run_online_equal_to_offline() {
             2,
             "tau_relative = 1\ntolerance = 1e-2\nkeep_observed = true\n",
         ),
+        (
+            "svt",
+            16,
+            2,
+            "centre = true\ntau_gd = 1\nnoise_gd = 1\ntolerance = 1e-3\n",
+        ),
         ("pca_fill", 20, 4, "rank = 4\n"),
         ("rpca", 16, 1, "max_iterations = 500\ntolerance = 1e-5\n"),
         (
@@ -797,6 +803,10 @@ fn windowed_low_rank_keys_are_checked() {
     assert!(err.contains("lag") && err.contains("below window"), "{err}");
     let err = build("[[stage]]\nkind = \"soft_impute\"\nwindow = 10\nhankel_depth = 10\n");
     assert!(err.contains("hankel_depth"), "{err}");
+    let err = build("[[stage]]\nkind = \"svt\"\nnoise = 0.01\nnoise_gd = 1\n");
+    assert!(err.contains("noise") && err.contains("not both"), "{err}");
+    let err = build("[[stage]]\nkind = \"svt\"\nnoise = -0.01\n");
+    assert!(err.contains("noise"), "{err}");
     let name = gappy.names()[0].clone();
     let err = build(&format!(
         "[[stage]]\nkind = \"rpca\"\nwindow = 10\n[stage.points.{name}]\nrho = 2\n"

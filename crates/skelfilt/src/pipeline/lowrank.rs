@@ -103,6 +103,13 @@ pub struct SvtConfig {
     pub tolerance: f64,
     /// Keep observed entries unchanged (default `false`: they get their low-rank estimate).
     pub keep_observed: bool,
+    /// Noise standard deviation of the observed entries, metres: SVT for noisy data (the constraint
+    /// `||P_Omega(X - M)||_F <= noise sqrt(|Omega|)`, see [`skelfilt_lowrank::SvtParams::noise`]); default
+    /// none, exact completion.
+    pub noise: Option<f64>,
+    /// The noise as a multiple of the window's Gavish-Donoho noise estimate (instead of `noise`): adapts to
+    /// each window, near-exact completion on clean data.
+    pub noise_gd: Option<f64>,
     /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
     #[serde(flatten)]
     pub sliding: WindowOptions,
@@ -120,6 +127,8 @@ impl Default for SvtConfig {
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
             keep_observed: d.keep_observed,
+            noise: None,
+            noise_gd: None,
         }
     }
 }
@@ -432,6 +441,14 @@ fn svt_params(c: &SvtConfig, ctx: &BuildContext<'_>) -> Result<SvtParams, ParamE
                     "tau (give one of `tau`, `tau_relative`, `tau_gd`)",
                     f64::NAN,
                 ));
+            }
+        },
+        noise: match (c.noise, c.noise_gd) {
+            (Some(n), None) => Some(Threshold::Absolute(ctx.length(n))),
+            (None, Some(f)) => Some(Threshold::GavishDonoho(f)),
+            (None, None) => None,
+            (Some(_), Some(_)) => {
+                return Err(invalid("noise (give `noise` or `noise_gd`, not both)", f64::NAN));
             }
         },
         step: c.step,
