@@ -62,7 +62,8 @@ fn run_stream<M: WindowMethod>(
 #[pyfunction]
 #[pyo3(signature = (
     x, *, method, window, lag, hankel_depth, max_iterations, tolerance, keep_observed=false, tau=None,
-    tau_relative=None, step=None, lambda_=None, lambda_relative=None, rho=None, units="m"
+    tau_relative=None, step=None, lambda_=None, lambda_relative=None, rho=None, noise=None, noise_gd=None,
+    units="m"
 ))]
 #[expect(
     clippy::too_many_arguments,
@@ -84,6 +85,8 @@ pub fn _streaming_lowrank<'py>(
     lambda_: Option<f64>,
     lambda_relative: Option<f64>,
     rho: Option<f64>,
+    noise: Option<f64>,
+    noise_gd: Option<f64>,
     units: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let per_metre = 1.0 / parse_units(units)?.metres();
@@ -106,11 +109,19 @@ pub fn _streaming_lowrank<'py>(
                     (Some(t), None) => Some(Threshold::Absolute(t * per_metre)),
                     (None, r) => r.map(Threshold::Relative),
                 };
+                let noise = match (noise, noise_gd) {
+                    (Some(_), Some(_)) => {
+                        return Err(PyValueError::new_err("give noise or noise_gd, not both"));
+                    }
+                    (Some(n), None) => Some(Threshold::Absolute(n * per_metre)),
+                    (None, g) => g.map(Threshold::GavishDonoho),
+                };
                 let p = SvtParams {
                     tau,
                     step,
                     stopping,
                     keep_observed,
+                    noise,
                     ..SvtParams::default()
                 };
                 run(&|| run_stream::<skelfilt_lowrank::SvtWorkspace>(&p, shape, frames, cols, data))?

@@ -94,6 +94,7 @@ FUNCTIONS: List[Tuple[Callable[[np.ndarray], np.ndarray], str, Dict[str, Any]]] 
     (lambda x: skelfilt.ema(x, alpha=0.3), "ema", {"alpha": 0.3}),
     (lambda x: skelfilt.holt(x, fs=100.0), "holt", {}),
     (lambda x: skelfilt.svt_complete(x), "svt", {}),
+    (lambda x: skelfilt.svt_complete(x, noise=0.002), "svt", {"noise": 0.002}),
     (lambda x: skelfilt.soft_impute(x), "soft_impute", {}),
     (lambda x: skelfilt.rpca(x), "rpca", {}),
     (lambda x: skelfilt.truncated_svd(x, rank=3), "truncated_svd", {"rank": 3}),
@@ -178,6 +179,28 @@ def test_low_rank_methods_complete_missing_entries(method: str) -> None:
     # A naive fill (column means) is much worse.
     naive = np.where(mask, np.nanmean(x, axis=0), x)
     assert np.abs(naive[mask] - truth[mask]).max() > 5 * err
+
+
+def test_noisy_svt_denoises_observed_entries() -> None:
+    # SVT for noisy data: with the true noise level (or the Gavish-Donoho estimate) the observed entries are
+    # closer to the truth than the noisy input; exact SVT reproduces them.
+    truth = low_rank(300, 60, seed=11)
+    rng = np.random.default_rng(12)
+    x = truth + 0.05 * rng.standard_normal(truth.shape)
+    mask = rng.random(x.shape) < 0.2
+    mask[0] = False
+    x[mask] = np.nan
+    seen = ~mask
+    exact = skelfilt.svt_complete(x)
+    noisy = skelfilt.svt_complete(x, noise=0.05, tolerance=1e-3)
+    err = lambda y: float(np.sqrt(np.mean((y[seen] - truth[seen]) ** 2)))  # noqa: E731
+    assert err(exact) > 0.9 * err(x)
+    assert err(noisy) < 0.9 * err(exact)
+    # The streaming operator takes the same keys; both at once is an error naming them.
+    win = skelfilt.svt_complete(x, window=40, noise_gd=1.0)
+    assert win.shape == x.shape and np.isfinite(win[40:]).all()
+    with pytest.raises(ValueError, match="noise"):
+        skelfilt.svt_complete(x, window=40, noise=0.05, noise_gd=1.0)
 
 
 def test_rpca_removes_sparse_outliers() -> None:

@@ -199,5 +199,7 @@ def _streaming_lowrank(
     lambda_: Optional[float] = None,
     lambda_relative: Optional[float] = None,
     rho: Optional[float] = None,
+    noise: Optional[float] = None,
+    noise_gd: Optional[float] = None,
     units: str = "m",
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8], int]: ...

@@ -812,6 +812,8 @@ def svt_complete(
     max_iterations: int = 2000,
     tolerance: float = 1e-4,
     keep_observed: bool = False,
+    noise: Optional[float] = None,
+    noise_gd: Optional[float] = None,
     units: str = "m",
     return_flags: Literal[False] = False,
 ) -> Array: ...
@@ -828,6 +830,8 @@ def svt_complete(
     max_iterations: int = 2000,
     tolerance: float = 1e-4,
     keep_observed: bool = False,
+    noise: Optional[float] = None,
+    noise_gd: Optional[float] = None,
     units: str = "m",
     return_flags: Literal[True],
 ) -> Tuple[Array, Flags]: ...
@@ -844,6 +848,8 @@ def svt_complete(
     max_iterations: int = 2000,
     tolerance: float = 1e-4,
     keep_observed: bool = False,
+    noise: Optional[float] = None,
+    noise_gd: Optional[float] = None,
     units: str = "m",
     return_flags: bool,
 ) -> Result: ...
@@ -859,6 +865,8 @@ def svt_complete(
     max_iterations: int = 2000,
     tolerance: float = 1e-4,
     keep_observed: bool = False,
+    noise: Optional[float] = None,
+    noise_gd: Optional[float] = None,
     units: str = "m",
     return_flags: bool = False,
 ) -> Result:
@@ -867,7 +875,12 @@ def svt_complete(
 
     With ``window=W`` it is the causal streaming operator instead: SVT over the last ``W`` frames (optionally
     delay-embedded ``hankel_depth`` deep), warm-started frame to frame, outputting the frame ``lag`` frames old;
-    frames before the window fills pass the measurements through."""
+    frames before the window fills pass the measurements through.
+
+    ``noise`` (metres, the per-entry standard deviation of the observed entries) or ``noise_gd`` (a multiple of
+    the Gavish-Donoho noise estimate of each window) turn it into SVT for noisy data (the paper's eq. 3.13):
+    ``||P_Omega(X - M)||_F <= noise * sqrt(|Omega|)`` instead of exact completion, so observed entries are
+    denoised instead of reproduced."""
     return _windowed(
         x,
         "svt",
@@ -882,6 +895,8 @@ def svt_complete(
         max_iterations=max_iterations,
         tolerance=float(tolerance),
         keep_observed=keep_observed,
+        noise=_opt_float(noise),
+        noise_gd=_opt_float(noise_gd),
     )
 
 
