@@ -10,34 +10,9 @@ use skelfilt_testkit::allocations;
 #[global_allocator]
 static GLOBAL: skelfilt_testkit::CountingAllocator = skelfilt_testkit::CountingAllocator;
 
-const POINTS: usize = 6;
-
-/// Two rigid triangles (metres) turning on their own, with a little deterministic jitter; every 40th frame
-/// loses point 4.
-fn frame(t: usize) -> Vec<f64> {
-    let shape = [[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.25, 0.1]];
-    #[expect(clippy::cast_precision_loss, reason = "frame index")]
-    let time = t as f64 / 100.0;
-    let mut out = Vec::with_capacity(POINTS * 3);
-    for (s, (w, cx)) in [(1.3, 0.0), (0.7, 1.0)].into_iter().enumerate() {
-        let (sin, cos) = (w * time + f64::from(u8::try_from(s).unwrap())).sin_cos();
-        for (k, p) in shape.iter().enumerate() {
-            #[expect(clippy::cast_precision_loss, reason = "small indices")]
-            let jitter = 0.002 * ((t * 7 + k * 13 + s * 29) as f64).sin();
-            out.push(cx + cos * p[0] - sin * p[1] + jitter);
-            out.push(
-                sin * p[0]
-                    + cos * p[1]
-                    + 0.3 * (0.5 * time + f64::from(u8::try_from(s).unwrap()) * 2.0).sin(),
-            );
-            out.push(p[2] + 1.0);
-        }
-    }
-    if t % 40 == 39 {
-        out[12..15].fill(f64::NAN);
-    }
-    out
-}
+#[path = "common/triangles.rs"]
+mod triangles;
+use triangles::{POINTS, frame};
 
 #[test]
 fn online_rigid_stage_does_not_allocate() {
