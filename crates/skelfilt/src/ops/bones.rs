@@ -1126,61 +1126,32 @@ impl OnlineRigid {
     /// If `frame` or `flags` is not `3 x points` long (a caller bug).
     #[track_caller]
     pub fn apply_frame(&mut self, frame: &mut [f64], flags: &mut [Provenance]) {
-        self.apply_frame_from(None, None, frame, flags);
+        self.apply_frame_with(None, None, frame, flags);
     }
 
-    /// Projects `frame` onto the pairs found, and the lengths learned, in `reference`: the same points
-    /// unconstrained (for a constraint fed back into the filter that produced `frame`, whose output would
-    /// otherwise confirm its own lengths and never let a wrong pair go). Does not allocate.
-    ///
-    /// # Panics
-    /// If `reference`, `frame` or `flags` is not `3 x points` long (a caller bug).
-    #[track_caller]
-    pub fn apply_frame_with_reference(
-        &mut self,
-        reference: &[f64],
-        frame: &mut [f64],
-        flags: &mut [Provenance],
-    ) {
-        assert_eq!(
-            reference.len(),
-            frame.len(),
-            "OnlineRigid::apply_frame_with_reference: reference and frame differ in length"
-        );
-        self.apply_frame_from(Some(reference), None, frame, flags);
-    }
-
-    /// As [`OnlineRigid::apply_frame_with_reference`] (or [`OnlineRigid::apply_frame`] with `reference =
-    /// None`), splitting each pair's correction by the position variances of its ends, `weights` (one per
-    /// point; see [`project_iterative_weighted`]): the minimum-variance projection of a filter's estimate.
-    /// Does not allocate.
+    /// As [`OnlineRigid::apply_frame`], with two options for a constraint fed back into the filter that
+    /// produced `frame`. Does not allocate.
+    /// - `reference`: the same points unconstrained. The pairs are found, and the lengths learned, in it instead
+    ///   of in `frame` (whose fed-back output would otherwise confirm its own lengths and never let a wrong pair
+    ///   go).
+    /// - `weights`: one position variance per point. Each pair's correction is split by the variances of its
+    ///   ends ([`project_iterative_weighted`]): the minimum-variance projection of a filter's estimate.
     ///
     /// # Panics
     /// If `reference`, `frame` or `flags` is not `3 x points` long or `weights` not `points` long (a caller
     /// bug).
     #[track_caller]
-    pub fn apply_frame_weighted(
-        &mut self,
-        reference: Option<&[f64]>,
-        weights: &[f64],
-        frame: &mut [f64],
-        flags: &mut [Provenance],
-    ) {
-        assert!(
-            reference.is_none_or(|r| r.len() == frame.len()),
-            "OnlineRigid::apply_frame_weighted: reference and frame differ in length"
-        );
-        self.apply_frame_from(reference, Some(weights), frame, flags);
-    }
-
-    #[track_caller]
-    fn apply_frame_from(
+    pub fn apply_frame_with(
         &mut self,
         reference: Option<&[f64]>,
         weights: Option<&[f64]>,
         frame: &mut [f64],
         flags: &mut [Provenance],
     ) {
+        assert!(
+            reference.is_none_or(|r| r.len() == frame.len()),
+            "OnlineRigid::apply_frame_with: reference and frame differ in length"
+        );
         if let Some(finder) = self.finder.as_mut()
             && self.kept_frames < self.discover_frames
         {

@@ -1491,16 +1491,13 @@ impl<const N: usize> CausalStage for KalmanRigidStage<N> {
             }
             None => None,
         };
-        match (&mut self.variances, reference) {
-            (Some(v), reference) => {
-                for (v, f) in v.iter_mut().zip(&self.kalman.filters) {
-                    *v = f.axis_covariances().iter().map(|p| p[(0, 0)]).sum::<f64>() / 3.0;
-                }
-                self.rigid.apply_frame_weighted(reference, v, output, flags);
+        if let Some(v) = &mut self.variances {
+            for (v, f) in v.iter_mut().zip(&self.kalman.filters) {
+                *v = f.axis_covariances().iter().map(|p| p[(0, 0)]).sum::<f64>() / 3.0;
             }
-            (None, Some(reference)) => self.rigid.apply_frame_with_reference(reference, output, flags),
-            (None, None) => self.rigid.apply_frame(output, flags),
         }
+        self.rigid
+            .apply_frame_with(reference, self.variances.as_deref(), output, flags);
         #[expect(clippy::cast_precision_loss, reason = "frame intervals are far below 2^52 ns")]
         let gain = match self.last_t_ns {
             Some(t0) if self.shift_velocity && t_ns > t0 => 1e9 / (t_ns - t0) as f64,
