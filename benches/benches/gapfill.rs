@@ -4,6 +4,9 @@
 //!   8 frames) by linear, natural / not-a-knot cubic spline and PCHIP interpolation.
 //! * `gapfill/gaussian`: least-squares Gaussian smoothing (degree 2, sigma 3 frames) of the same motion.
 //! * `gapfill/hampel_bank`: one frame through a causal Hampel bank (window 15) for 17, 31 and 64 points.
+//! * `gapfill/long_gaps`: one point of the same 1000-frame x 31-point signal missing in 8 runs of 30 frames,
+//!   filled by a not-a-knot cubic spline and by PCA fill (`PcaFillWorkspace::fill_into`, the workspace built
+//!   once; defaults: Gavish-Donoho rank of the complete frames), side by side.
 //!
 //! Run: `cargo bench -p skelfilt-benches --bench gapfill -- --quick`
 
@@ -15,6 +18,7 @@ use skelfilt::ops::gaussian::{GaussianParams, GaussianSmoother, Sigma};
 use skelfilt::{Motion, Units};
 use skelfilt_benches::test_signal;
 use skelfilt_filters::{GapPolicy, Hampel, HampelParams, Provenance, VecBank};
+use skelfilt_lowrank::{Mask, Mat, PcaFillParams, PcaFillWorkspace};
 
 const FRAMES: usize = 1000;
 const POINTS: usize = 31;
@@ -125,5 +129,49 @@ fn hampel_bank(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, fill_motion, gaussian, hampel_bank);
+fn long_gaps(c: &mut Criterion) {
+    let width = POINTS * 3;
+    let mut pos = test_signal(FRAMES, width);
+    for run in 0..8 {
+        let start = 60 + run * 115;
+        for t in start..start + 30 {
+            pos[t * width + 15..t * width + 18].fill(f64::NAN);
+        }
+    }
+    let names = (0..POINTS).map(|j| format!("p{j}")).collect();
+    let motion = Motion::from_rate(pos.clone(), FRAMES, names, Units::M, 100.0).unwrap();
+    let mut group = c.benchmark_group("gapfill/long_gaps");
+    group.throughput(Throughput::Elements((FRAMES * POINTS) as u64));
+    let options = GapFillOptions {
+        method: FillMethod::CubicNotAKnot,
+        max_gap: MaxGap::Frames(40),
+        ..GapFillOptions::default()
+    };
+    group.bench_function(
+        BenchmarkId::new("cubic_not_a_knot", format!("{FRAMES}x{POINTS}")),
+        |b| {
+            b.iter_batched_ref(
+                || motion.clone(),
+                |m| black_box(fill_gaps(m, &options).unwrap()),
+                BatchSize::LargeInput,
+            );
+        },
+    );
+    let data = Mat::from_fn(FRAMES, width, |i, j| pos[i * width + j]);
+    let mask = Mask::from_nan(data.as_ref());
+    let mut workspace = PcaFillWorkspace::new(FRAMES, width, &PcaFillParams::default()).unwrap();
+    let mut out = Mat::zeros(FRAMES, width);
+    group.bench_function(BenchmarkId::new("pca_fill", format!("{FRAMES}x{POINTS}")), |b| {
+        b.iter(|| {
+            black_box(
+                workspace
+                    .fill_into(black_box(data.as_ref()), &mask, out.as_mut())
+                    .unwrap(),
+            );
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, fill_motion, gaussian, hampel_bank, long_gaps);
 criterion_main!(benches);

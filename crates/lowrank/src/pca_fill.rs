@@ -12,11 +12,17 @@ use crate::{LowRankError, Mask};
 /// Parameters of [`pca_fill`] and [`PcaFillWorkspace`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PcaFillParams {
-    /// How many principal components reconstruct the gaps.
+    /// How many principal components reconstruct the gaps (default: those above the Gavish-Donoho threshold
+    /// of the complete frames).
     pub rank: RankRule,
+    /// `false` (default): every column centred by its observed mean and divided by one common scale (the root
+    /// mean square of the column standard deviations), so the components are those of the covariance matrix.
+    /// `true`: each column divided by its own standard deviation (correlation-matrix components), which weights
+    /// a nearly still coordinate as much as a moving one.
+    pub standardise: bool,
     /// `None`: the components of the complete frames only (Federolf 2013). `Some(stopping)`: then iterate,
     /// refitting the components on all frames with the current fills and filling again, until the largest change
-    /// of a filled entry (in column standard deviations) is below `stopping.tolerance`.
+    /// of a filled entry (in units of the scale `s` below) is below `stopping.tolerance`.
     pub refine: Option<Stopping>,
     /// Parallelism of the SVD.
     pub par: Par,
@@ -25,7 +31,8 @@ pub struct PcaFillParams {
 impl Default for PcaFillParams {
     fn default() -> Self {
         Self {
-            rank: RankRule::Energy(0.99),
+            rank: RankRule::GavishDonoho,
+            standardise: false,
             refine: None,
             par: Par::Seq,
         }
@@ -48,7 +55,8 @@ impl PcaFillParams {
 
 /// Workspace of PCA gap filling for `rows x cols` matrices; allocation-free after [`PcaFillWorkspace::new`].
 ///
-/// Columns are normalised by the mean and standard deviation of their observed entries; the principal
+/// Columns are centred by their means over the complete frames and divided by a scale `s` (one common scale, or
+/// each column's standard deviation with [`PcaFillParams::standardise`]); the principal
 /// components are the leading right singular vectors `V_r` of the normalised complete frames (rows without
 /// missing entries); each incomplete frame is then reconstructed from the components fitted to its observed
 /// coordinates (Federolf 2013, "A novel approach to solve the missing marker problem in marker-based motion
@@ -57,9 +65,11 @@ impl PcaFillParams {
 /// intercorrelations", PLOS ONE 11(3) e0152616):
 ///
 /// ```text
-/// Z = (X - mean) / std;   V_r = leading right singular vectors of Z[complete frames]
+/// mean, std_j: over the complete frames (rows without missing entries)
+/// Z = (X - mean) / s;   V_r = leading right singular vectors of Z[complete frames]
 /// per incomplete frame z:  c = argmin_c ||z_obs - V_r[obs] c||_2,   z_mis = V_r[mis] c
-/// X_mis = mean + std * z_mis
+/// X_mis = mean + s * z_mis
+/// s_j = std_j (standardise)   or   s_j = sqrt(mean_k std_k^2) for every j (default)
 /// ```
 /// The fill is the fixed point of the reconstruction iteration `z_mis <- (V_r V_r^T z)_mis`, solved directly
 /// (normal equations, Cholesky) instead of by its slowly converging sweeps. With [`PcaFillParams::refine`] the
@@ -114,29 +124,46 @@ impl PcaFillWorkspace {
         self.solve(data, mask, out, false)
     }
 
-    /// Column means and sample standard deviations of the observed entries (a constant column gets std 1).
+    /// Column means over the complete frames (the frames the components are computed from, so that the
+    /// components and their centre describe the same data) and the scales: the columns' sample standard
+    /// deviations over those frames (a constant column gets 1) with `standardise`, else one common scale for
+    /// every column (1 when all are constant).
+    ///
+    /// # Errors
+    /// [`LowRankError::ColumnNeverObserved`] for a column without an observed entry;
+    /// [`LowRankError::TooFewCompleteFrames`] with fewer than 2 complete frames.
     fn normalise(&mut self, data: MatRef<'_, f64>, mask: &Mask) -> Result<(), LowRankError> {
+        let rows = data.nrows();
+        if let Some(col) = (0..data.ncols()).find(|&j| (0..rows).all(|i| !mask.get(i, j))) {
+            return Err(LowRankError::ColumnNeverObserved { col });
+        }
+        let n = (0..rows).filter(|&i| mask.row_complete(i)).count();
+        if n < 2 {
+            return Err(LowRankError::TooFewCompleteFrames {
+                complete: n,
+                needed: 2,
+            });
+        }
         for j in 0..data.ncols() {
-            let (mut n, mut sum) = (0usize, 0.0);
-            for i in 0..data.nrows() {
-                if mask.get(i, j) {
-                    n += 1;
-                    sum += data[(i, j)];
-                }
-            }
-            if n == 0 {
-                return Err(LowRankError::ColumnNeverObserved { col: j });
-            }
-            let mean = sum / n as f64;
-            let mut ss = 0.0;
-            for i in 0..data.nrows() {
-                if mask.get(i, j) {
-                    ss += (data[(i, j)] - mean) * (data[(i, j)] - mean);
-                }
-            }
-            let std = if n > 1 { (ss / (n - 1) as f64).sqrt() } else { 0.0 };
+            let complete_values = || {
+                (0..rows)
+                    .filter(|&i| mask.row_complete(i))
+                    .map(move |i| data[(i, j)])
+            };
+            let mean = complete_values().sum::<f64>() / n as f64;
+            let ss: f64 = complete_values().map(|x| (x - mean) * (x - mean)).sum();
             self.mean[j] = mean;
-            self.std[j] = if std > 0.0 { std } else { 1.0 };
+            self.std[j] = (ss / (n - 1) as f64).sqrt();
+        }
+        if self.params.standardise {
+            for s in &mut self.std {
+                if *s <= 0.0 {
+                    *s = 1.0;
+                }
+            }
+        } else {
+            let common = (self.std.iter().map(|s| s * s).sum::<f64>() / self.std.len().max(1) as f64).sqrt();
+            self.std.fill(if common > 0.0 { common } else { 1.0 });
         }
         Ok(())
     }

@@ -213,21 +213,40 @@ fn pca_fill_matches_numpy_and_truth() {
     let f = fixture("pca_fill.json");
     let x = matrix(&f["x"]);
     let mask = Mask::from_nan(x.as_ref());
-    let params = PcaFillParams {
-        rank: RankRule::Fixed(count(&f["rank"])),
-        ..PcaFillParams::default()
-    };
-    let (filled, _) = pca_fill(x.as_ref(), &mask, &params).expect("pca fill");
     let truth = matrix(&f["truth"]);
     // Coordinates reach 1500 (millimetre-like): compare relative to that scale.
     let scale = truth.norm_max();
-    let diff = max_diff(filled.as_ref(), matrix(&f["filled"]).as_ref());
-    assert!(diff < 1e-11 * scale, "numpy parity {diff:e}");
-    assert!(max_diff(filled.as_ref(), truth.as_ref()) < 1e-6);
+    // Each column over its own standard deviation (`filled`), and one common scale, the default
+    // (`filled_common`).
+    let standardised = PcaFillParams {
+        rank: RankRule::Fixed(count(&f["rank"])),
+        standardise: true,
+        ..PcaFillParams::default()
+    };
+    let common = PcaFillParams {
+        standardise: false,
+        ..standardised
+    };
+    for (params, reference) in [(standardised, "filled"), (common, "filled_common")] {
+        let (filled, _) = pca_fill(x.as_ref(), &mask, &params).expect("pca fill");
+        let diff = max_diff(filled.as_ref(), matrix(&f[reference]).as_ref());
+        assert!(diff < 1e-11 * scale, "numpy parity ({reference}) {diff:e}");
+        assert!(max_diff(filled.as_ref(), truth.as_ref()) < 1e-6);
+    }
+    // The default rank rule (Gavish-Donoho on the complete frames): on noise-free data its threshold falls among
+    // the round-off singular values, so it may keep some of those beside the 3 real ones; the fill is still exact.
+    let (filled_gd, solution) =
+        pca_fill(x.as_ref(), &mask, &PcaFillParams::default()).expect("pca fill, defaults");
+    assert!(
+        solution.rank >= count(&f["rank"]),
+        "Gavish-Donoho rank {}",
+        solution.rank
+    );
+    assert!(max_diff(filled_gd.as_ref(), truth.as_ref()) < 1e-6);
     // Refining on all frames keeps the exact answer.
     let refined = PcaFillParams {
         refine: Some(Stopping::new(50, 1e-10)),
-        ..params
+        ..standardised
     };
     let (filled, solution) = pca_fill(x.as_ref(), &mask, &refined).expect("refined pca fill");
     assert!(solution.iterations >= 2);

@@ -237,8 +237,9 @@ impl Default for TruncatedSvdConfig {
     }
 }
 
-/// Parameters of PCA gap filling (`kind = "pca_fill"`): give `rank` or `energy` (default `energy = 0.99`).
-/// Observed entries are kept; only gaps are filled.
+/// Parameters of PCA gap filling (`kind = "pca_fill"`): give `rank` or `energy`, or neither for the components
+/// above the Gavish-Donoho threshold of the complete frames (the default). Observed entries are kept; only gaps
+/// are filled.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PcaFillConfig {
@@ -246,12 +247,16 @@ pub struct PcaFillConfig {
     pub rank: Option<usize>,
     /// Reconstruct from the fewest components reaching this fraction of the variance, `(0, 1]`.
     pub energy: Option<f64>,
+    /// Divide each coordinate by its own standard deviation (correlation-matrix components) instead of one
+    /// common scale (covariance-matrix components, the default `false`).
+    pub standardise: bool,
     /// Refit the components on all frames with the current fills and fill again until the fills settle
     /// (default `false`: the components of the complete frames only, as Federolf 2013).
     pub refine: bool,
     /// Iteration cap of the refinement (100).
     pub max_iterations: usize,
-    /// Largest change of a filled entry, in column standard deviations, at which refinement stops (1e-6).
+    /// Largest change of a filled entry, in units of the scale (a column's standard deviation with `standardise`,
+    /// else their root mean square), at which refinement stops (1e-6).
     pub tolerance: f64,
     /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
     #[serde(flatten)]
@@ -263,6 +268,7 @@ impl Default for PcaFillConfig {
         Self {
             rank: None,
             energy: None,
+            standardise: false,
             refine: false,
             max_iterations: 100,
             tolerance: 1e-6,
@@ -510,6 +516,7 @@ fn tsvd_params(c: &TruncatedSvdConfig) -> Result<TsvdParams, ParamError> {
 fn pca_params(c: &PcaFillConfig) -> Result<PcaFillParams, ParamError> {
     let params = PcaFillParams {
         rank: rank_rule(c.rank, c.energy, PcaFillParams::default().rank)?,
+        standardise: c.standardise,
         refine: c.refine.then(|| Stopping::new(c.max_iterations, c.tolerance)),
         ..PcaFillParams::default()
     };
