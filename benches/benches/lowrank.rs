@@ -5,6 +5,8 @@
 //!   and RPCA (faer's SVD); `soft_impute_faer_svd/20` and `rpca_gram_svd/20` swap the SVD algorithm; the signal is the shared
 //!   noisy test signal (rank 2 plus noise) with two points knocked out in recurring runs of 12 and 7 frames.
 //! * `lowrank/push/svt_noisy/20`: SVT for noisy data (`SvtParams::noise` at the Gavish-Donoho noise level).
+//! * `lowrank/push/{tsvd,robust_tsvd}/20`: truncated SVD (rank 2) on the same gappy signal, plain and with the
+//!   outlier step (`TsvdParams::outliers`, robust PCA by alternating projections).
 //! * `lowrank/push_complete/tsvd/<W>`: the same push for truncated SVD (rank 2) of the complete signal: one SVD
 //!   per frame, the floor under every iterative method.
 //! * `lowrank/push/{svt,soft_impute,rpca}_subspace_svd/<W>`, `W` in {20, 60}: the same pushes with
@@ -19,9 +21,9 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
 use skelfilt_lowrank::{
-    Provenance, RankRule, RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping,
-    Streaming, StreamingParams, SvdAlgorithm, SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace,
-    WindowMethod,
+    OutlierTrim, Provenance, RankRule, RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace,
+    Stopping, Streaming, StreamingParams, SvdAlgorithm, SvtParams, SvtWorkspace, Threshold, TsvdParams,
+    TsvdWorkspace, WindowMethod,
 };
 
 const POINTS: usize = 17;
@@ -165,6 +167,21 @@ fn streaming(c: &mut Criterion) {
         }
         bench_push::<SoftImputeWorkspace>(c, "push", "soft_impute", shape, &soft());
         bench_push::<RpcaWorkspace>(c, "push", "rpca", shape, &rpca());
+        if window == 20 {
+            // Robust truncated SVD (rank 2, outliers past 3 robust standard deviations re-estimated) and the
+            // plain truncated SVD on the same gappy signal, side by side.
+            let tsvd = TsvdParams {
+                rank: RankRule::Fixed(2),
+                stopping: Stopping::new(2000, 1e-8),
+                ..TsvdParams::default()
+            };
+            bench_push::<TsvdWorkspace>(c, "push", "tsvd", shape, &tsvd);
+            let robust = TsvdParams {
+                outliers: Some(OutlierTrim::default()),
+                ..tsvd
+            };
+            bench_push::<TsvdWorkspace>(c, "push", "robust_tsvd", shape, &robust);
+        }
     }
     // The two SVD algorithms side by side, W = 20.
     let shape = StreamingParams::default();

@@ -39,6 +39,15 @@ pub enum ParamError {
         /// The parameter's name.
         name: &'static str,
     },
+    /// A parameter breaks a rule that is not a plain range (or that involves another parameter).
+    Rule {
+        /// The parameter's name.
+        name: &'static str,
+        /// The rejected value.
+        value: f64,
+        /// What the parameter must satisfy.
+        rule: &'static str,
+    },
 }
 
 impl fmt::Display for ParamError {
@@ -59,6 +68,9 @@ impl fmt::Display for ParamError {
                 write!(f, "parameter `{name}` = {value} is not allowed: {rule}")
             }
             Self::NotFinite { name } => write!(f, "parameter `{name}` must be finite"),
+            Self::Rule { name, value, rule } => {
+                write!(f, "parameter `{name}` = {value} is not allowed: {rule}")
+            }
         }
     }
 }

@@ -80,6 +80,6 @@ pub use streaming::{StepInfo, Streaming, StreamingParams};
 pub use svd::SvdAlgorithm;
 pub use svt::{Completion, SvtParams, SvtWorkspace, svt_complete};
 pub use tsvd::{
-    RankRule, TsvdOutput, TsvdParams, TsvdWorkspace, gavish_donoho_omega, gavish_donoho_soft_threshold,
-    gavish_donoho_threshold, tsvd_denoise,
+    OutlierTrim, RankRule, TsvdOutput, TsvdParams, TsvdWorkspace, gavish_donoho_omega,
+    gavish_donoho_soft_threshold, gavish_donoho_threshold, tsvd_denoise,
 };

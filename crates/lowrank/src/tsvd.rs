@@ -135,8 +135,31 @@ pub struct TsvdParams {
     pub stopping: Stopping,
     /// Return observed entries unchanged (fill gaps only) instead of their low-rank estimate.
     pub keep_observed: bool,
+    /// `Some`: robust PCA by alternating projections (see [`TsvdWorkspace`]): observed entries far from the
+    /// low-rank estimate are treated as missing and re-estimated. Needs `keep_observed = false`.
+    pub outliers: Option<OutlierTrim>,
     /// Parallelism of the SVD and products.
     pub par: Par,
+}
+
+/// The sparse step of robust truncated SVD ([`TsvdParams::outliers`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OutlierTrim {
+    /// An observed entry is an outlier when its residual exceeds this many robust standard deviations of all
+    /// observed residuals (`1.4826 x` their median absolute value); `> 0`.
+    pub threshold: f64,
+    /// At most this many re-solves after the first (each after re-marking the outliers); stops early when the
+    /// set of outliers does not change; `>= 1`.
+    pub passes: usize,
+}
+
+impl Default for OutlierTrim {
+    fn default() -> Self {
+        Self {
+            threshold: 3.0,
+            passes: 3,
+        }
+    }
 }
 
 impl Default for TsvdParams {
@@ -145,6 +168,7 @@ impl Default for TsvdParams {
             rank: RankRule::GavishDonoho,
             stopping: Stopping::new(500, 1e-10),
             keep_observed: false,
+            outliers: None,
             par: Par::Seq,
         }
     }
@@ -157,6 +181,24 @@ impl TsvdParams {
     /// [`LowRankError::InvalidParameter`] naming the first bad one.
     pub fn validate(&self) -> Result<(), LowRankError> {
         self.rank.validate()?;
+        if let Some(trim) = self.outliers {
+            let t = trim.threshold;
+            check(
+                t.is_finite() && t > 0.0,
+                "outliers.threshold",
+                t,
+                "must be finite and > 0",
+            )?;
+            #[expect(clippy::cast_precision_loss, reason = "a small count, reported in an error")]
+            let passes = trim.passes as f64;
+            check(trim.passes >= 1, "outliers.passes", passes, "must be >= 1")?;
+            check(
+                !self.keep_observed,
+                "outliers",
+                t,
+                "needs keep_observed = false (kept observations would be their own residuals)",
+            )?;
+        }
         self.stopping.validate()
     }
 }
@@ -187,11 +229,31 @@ pub struct TsvdOutput {
 ///        (to a squared change of 1e-6 of ||P_Omega(X)||_F^2, or the tolerance when looser)
 /// Z_{k+1} = H_r(P_Omega(X) + P_Omega^perp(Z_k))
 /// ```
+///
+/// With [`TsvdParams::outliers`] it is a robust PCA by alternating projections, in the manner of `AltProj`
+/// (Netrapalli, Niranjan, Sanghavi, Anandkumar & Jain 2014, "Non-convex robust PCA", NeurIPS): the low-rank
+/// step is the truncated SVD above; the sparse step hard-thresholds the residual. Treating an outlier as missing
+/// and imputing it is the same as subtracting the hard-thresholded sparse part `S = H_zeta(X - L)`, since then
+/// `X - S = L` on the outliers. Unlike `AltProj`'s rank-stage schedule, the threshold `zeta` here is a multiple
+/// `k` of the residuals' robust scale, so dense noise within `k` robust standard deviations stays in the
+/// low-rank fit (and is denoised by it):
+///
+/// ```text
+/// Omega_0 = Omega;  L_0 = the solve above on Omega_0
+/// for p = 1..=passes:
+///   R = X - L_{p-1} on Omega;   zeta = max(k * 1.4826 * median_{Omega} |R|,  1e-9 * rms_{Omega} X)
+///   Omega_p = { (i, j) in Omega : |R_ij| <= zeta };   stop if Omega_p = Omega_{p-1}
+///   L_p = the solve above on Omega_p, warm-started from L_{p-1}
+/// ```
 #[derive(Debug)]
 pub struct TsvdWorkspace {
     params: TsvdParams,
     svd: SvdScratch,
     filled: Mat<f64>,
+    /// The entries treated as observed by the last solve: `mask` less the outliers.
+    inliers: Mask,
+    /// Absolute residuals of the observed entries, for their median.
+    residuals: Vec<f64>,
 }
 
 impl TsvdWorkspace {
@@ -201,11 +263,20 @@ impl TsvdWorkspace {
     /// [`LowRankError::InvalidParameter`] when `params` are out of range.
     pub fn new(rows: usize, cols: usize, params: &TsvdParams) -> Result<Self, LowRankError> {
         params.validate()?;
+        let trimming = params.outliers.is_some();
         Ok(Self {
             params: *params,
             svd: SvdScratch::new(rows, cols, params.par),
             filled: Mat::zeros(rows, cols),
+            inliers: Mask::all_observed(if trimming { rows } else { 0 }, if trimming { cols } else { 0 }),
+            residuals: vec![0.0; if trimming { rows * cols } else { 0 }],
         })
+    }
+
+    /// The entries the last solve treated as observed: its mask less the outliers found with
+    /// [`TsvdParams::outliers`]; `None` without outlier trimming.
+    pub fn inliers(&self) -> Option<&Mask> {
+        self.params.outliers.is_some().then_some(&self.inliers)
     }
 
     /// Denoises (and, where `mask` is `false`, imputes) `data` into `out`, cold-started.
@@ -240,6 +311,74 @@ impl WindowMethod for TsvdWorkspace {
 
     #[track_caller]
     fn solve(
+        &mut self,
+        data: MatRef<'_, f64>,
+        mask: &Mask,
+        estimate: MatMut<'_, f64>,
+        warm: bool,
+    ) -> Result<Solution, LowRankError> {
+        let mut estimate = estimate;
+        let mut solution = self.solve_masked(data, mask, estimate.rb_mut(), warm)?;
+        let Some(trim) = self.params.outliers else {
+            return Ok(solution);
+        };
+        let (rows, cols) = (data.nrows(), data.ncols());
+        for j in 0..cols {
+            for i in 0..rows {
+                self.inliers.set(i, j, mask.get(i, j));
+            }
+        }
+        for _ in 0..trim.passes {
+            let mut n = 0;
+            for j in 0..cols {
+                for i in 0..rows {
+                    if mask.get(i, j) {
+                        self.residuals[n] = (data[(i, j)] - estimate[(i, j)]).abs();
+                        n += 1;
+                    }
+                }
+            }
+            if n == 0 {
+                break;
+            }
+            let (_, median, _) = self.residuals[..n].select_nth_unstable_by(n / 2, f64::total_cmp);
+            // Residuals at round-off of the data's scale are never outliers (exactly low-rank data would
+            // otherwise trim on noise of 1e-16).
+            #[expect(clippy::cast_precision_loss, reason = "entry counts far below 2^52")]
+            let floor = 1e-9 * frobenius_masked(data, mask) / (n as f64).sqrt();
+            let zeta = (trim.threshold * 1.4826 * *median).max(floor);
+            let mut changed = false;
+            for j in 0..cols {
+                for i in 0..rows {
+                    if mask.get(i, j) {
+                        let inlier = (data[(i, j)] - estimate[(i, j)]).abs() <= zeta;
+                        changed |= inlier != self.inliers.get(i, j);
+                        self.inliers.set(i, j, inlier);
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+            // The inlier mask leaves the workspace for the solve that reads it (no allocation: an empty mask
+            // holds no buffer).
+            let inliers = std::mem::replace(&mut self.inliers, Mask::all_observed(0, 0));
+            let result = self.solve_masked(data, &inliers, estimate.rb_mut(), true);
+            self.inliers = inliers;
+            solution = result?;
+        }
+        Ok(solution)
+    }
+
+    fn keeps_observed(&self) -> bool {
+        self.params.keep_observed
+    }
+}
+
+impl TsvdWorkspace {
+    /// The truncated SVD (and imputation) on `mask`: the solve without the outlier step.
+    #[track_caller]
+    fn solve_masked(
         &mut self,
         data: MatRef<'_, f64>,
         mask: &Mask,
@@ -322,10 +461,6 @@ impl WindowMethod for TsvdWorkspace {
                 })
             },
         )
-    }
-
-    fn keeps_observed(&self) -> bool {
-        self.params.keep_observed
     }
 }
 

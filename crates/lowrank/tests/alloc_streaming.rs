@@ -2,9 +2,9 @@
 //! the operator is built and warm.
 
 use skelfilt_lowrank::{
-    Centred, NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, Provenance, RankRule, RpcaParams,
-    RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams, SvdAlgorithm,
-    SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod,
+    Centred, NnmfParams, NnmfWorkspace, OutlierTrim, PcaFillParams, PcaFillWorkspace, Provenance, RankRule,
+    RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams,
+    SvdAlgorithm, SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod,
 };
 use skelfilt_testkit::allocations;
 
@@ -41,6 +41,15 @@ fn c_point(t: usize) -> Option<usize> {
 
 /// Runs 25 warm-up frames, then counts allocations over 30 more; returns (allocations, filled outputs seen).
 fn count<M: WindowMethod>(params: StreamingParams, method: &M::Params) -> (u64, usize) {
+    count_with::<M>(params, method, frame)
+}
+
+/// [`count`] over the frames `frame` writes.
+fn count_with<M: WindowMethod>(
+    params: StreamingParams,
+    method: &M::Params,
+    frame: impl Fn(usize, &mut [f64; COLS]),
+) -> (u64, usize) {
     let mut op = Streaming::<M>::new(params, COLS, method).expect("valid parameters");
     let mut x = [0.0; COLS];
     let mut out = [0.0; COLS];
@@ -181,6 +190,28 @@ fn tsvd_and_pca_fill_push_do_not_allocate() {
         assert!(filled > 0);
         let (allocations, filled) = count::<PcaFillWorkspace>(shape, &pca);
         assert_eq!(allocations, 0, "pca {shape:?}");
+        assert!(filled > 0);
+    }
+}
+
+#[test]
+fn robust_tsvd_push_does_not_allocate() {
+    // Spikes on one coordinate in three frames make the outlier step re-mark and re-solve.
+    let spiky = |t: usize, x: &mut [f64; COLS]| {
+        frame(t, x);
+        if t.is_multiple_of(3) {
+            x[(7 * t) % COLS] += 5.0;
+        }
+    };
+    for (shape, rank) in shapes().into_iter().zip([4, 5]) {
+        let params = TsvdParams {
+            rank: RankRule::Fixed(rank),
+            stopping: Stopping::new(5000, 1e-8),
+            outliers: Some(OutlierTrim::default()),
+            ..TsvdParams::default()
+        };
+        let (allocations, filled) = count_with::<TsvdWorkspace>(shape, &params, spiky);
+        assert_eq!(allocations, 0, "robust tsvd {shape:?}");
         assert!(filled > 0);
     }
 }

@@ -461,6 +461,13 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "rpca_w20h5",
         "[[stage]]\nkind = \"rpca\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\nlambda = 0.03\n",
     ),
+    // Robust PCA by alternating projections (truncated SVD plus a hard-thresholded sparse step, in the manner of
+    // AltProj, Netrapalli et al. 2014): coordinates more than 3 robust standard deviations from the window's
+    // low-rank fit are outliers, treated as missing and re-estimated.
+    (
+        "robust_tsvd_w20h5",
+        "[[stage]]\nkind = \"truncated_svd\"\nwindow = 20\nlag = 10\nhankel_depth = 5\noutliers = 3\n",
+    ),
     (
         "rts+bones",
         "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\n\

@@ -687,6 +687,7 @@ fn windowed_low_rank_stages_run_online_equal_to_offline() {
             2,
             "centre = true\ntau_gd = 1\nnoise_gd = 1\ntolerance = 1e-3\n",
         ),
+        ("truncated_svd", 15, 3, "rank = 4\noutliers = 3\n"),
         ("pca_fill", 20, 4, "rank = 4\n"),
         ("rpca", 16, 1, "max_iterations = 500\ntolerance = 1e-5\n"),
         (
@@ -807,6 +808,10 @@ fn windowed_low_rank_keys_are_checked() {
     assert!(err.contains("noise") && err.contains("not both"), "{err}");
     let err = build("[[stage]]\nkind = \"svt\"\nnoise = -0.01\n");
     assert!(err.contains("noise"), "{err}");
+    let err = build("[[stage]]\nkind = \"truncated_svd\"\noutliers = 0\n");
+    assert!(err.contains("outliers.threshold"), "{err}");
+    let err = build("[[stage]]\nkind = \"truncated_svd\"\noutliers = 3\nkeep_observed = true\n");
+    assert!(err.contains("keep_observed"), "{err}");
     let name = gappy.names()[0].clone();
     let err = build(&format!(
         "[[stage]]\nkind = \"rpca\"\nwindow = 10\n[stage.points.{name}]\nrho = 2\n"

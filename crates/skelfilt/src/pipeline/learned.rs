@@ -149,7 +149,11 @@ fn no_overrides(spec: &StageSpec, ctx: &BuildContext<'_>, kind: &'static str) ->
 /// A lowrank parameter error as a [`ParamError`] naming the parameter.
 fn param(e: LowRankError) -> ParamError {
     match e {
-        LowRankError::InvalidParameter { name, value, .. } => ParamError::NotPositive { name, value },
+        LowRankError::InvalidParameter { name, value, reason } => ParamError::Rule {
+            name,
+            value,
+            rule: reason,
+        },
         _ => ParamError::NotPositive {
             name: "parameters",
             value: f64::NAN,

@@ -29,10 +29,10 @@
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::{ParamError, Provenance};
 use skelfilt_lowrank::{
-    Centred, LowRankError, Mask, Mat, NnmfParams, NnmfWorkspace, PcaFillParams, PcaFillWorkspace, RankRule,
-    RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams,
-    SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod, hankel::hankel_solve, nnmf,
-    pca_fill, rpca, soft_impute, svt_complete, tsvd_denoise,
+    Centred, LowRankError, Mask, Mat, NnmfParams, NnmfWorkspace, OutlierTrim, PcaFillParams,
+    PcaFillWorkspace, RankRule, RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace, Stopping,
+    Streaming, StreamingParams, SvtParams, SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod,
+    hankel::hankel_solve, nnmf, pca_fill, rpca, soft_impute, svt_complete, tsvd_denoise,
 };
 
 use super::runtime::{Built, CausalStage, StageCounters};
@@ -218,6 +218,12 @@ pub struct TruncatedSvdConfig {
     pub tolerance: f64,
     /// Keep observed entries unchanged: fill gaps only (default `false`).
     pub keep_observed: bool,
+    /// Robust PCA by alternating projections (`skelfilt_lowrank::OutlierTrim`): an observed entry whose residual
+    /// exceeds this many robust standard deviations is treated as missing and re-estimated (default: none).
+    /// Needs `keep_observed = false`.
+    pub outliers: Option<f64>,
+    /// Re-solves after the first when `outliers` is given, at most (3).
+    pub outlier_passes: usize,
     /// The sliding window (`window`, `lag`, `hankel_depth` keys, flattened into this table).
     #[serde(flatten)]
     pub sliding: WindowOptions,
@@ -233,6 +239,8 @@ impl Default for TruncatedSvdConfig {
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
             keep_observed: d.keep_observed,
+            outliers: None,
+            outlier_passes: OutlierTrim::default().passes,
         }
     }
 }
@@ -333,7 +341,11 @@ fn invalid(name: &'static str, value: f64) -> ParamError {
 fn check(result: Result<(), LowRankError>) -> Result<(), ParamError> {
     match result {
         Ok(()) => Ok(()),
-        Err(LowRankError::InvalidParameter { name, value, .. }) => Err(invalid(name, value)),
+        Err(LowRankError::InvalidParameter { name, value, reason }) => Err(ParamError::Rule {
+            name,
+            value,
+            rule: reason,
+        }),
         Err(_) => Err(invalid("parameters", f64::NAN)),
     }
 }
@@ -506,6 +518,10 @@ fn tsvd_params(c: &TruncatedSvdConfig) -> Result<TsvdParams, ParamError> {
         rank: rank_rule(c.rank, c.energy, RankRule::GavishDonoho)?,
         stopping: Stopping::new(c.max_iterations, c.tolerance),
         keep_observed: c.keep_observed,
+        outliers: c.outliers.map(|threshold| OutlierTrim {
+            threshold,
+            passes: c.outlier_passes,
+        }),
         ..TsvdParams::default()
     };
     check(params.validate())?;
