@@ -98,6 +98,7 @@ FUNCTIONS: List[Tuple[Callable[[np.ndarray], np.ndarray], str, Dict[str, Any]]] 
     (lambda x: skelfilt.soft_impute(x), "soft_impute", {}),
     (lambda x: skelfilt.rpca(x), "rpca", {}),
     (lambda x: skelfilt.truncated_svd(x, rank=3), "truncated_svd", {"rank": 3}),
+    (lambda x: skelfilt.truncated_svd(x, rank=3, outliers=3.0), "truncated_svd", {"rank": 3, "outliers": 3.0}),
 ]
 
 
@@ -179,6 +180,23 @@ def test_low_rank_methods_complete_missing_entries(method: str) -> None:
     # A naive fill (column means) is much worse.
     naive = np.where(mask, np.nanmean(x, axis=0), x)
     assert np.abs(naive[mask] - truth[mask]).max() > 5 * err
+
+
+def test_robust_truncated_svd_removes_outliers() -> None:
+    # Robust PCA by alternating projections: sparse large errors on a low-rank matrix with small dense noise are
+    # found and re-estimated; the plain truncated SVD spreads them over the fit.
+    truth = low_rank(300, 60, seed=13)
+    rng = np.random.default_rng(14)
+    x = truth + 0.01 * np.abs(truth).max() * rng.uniform(-1, 1, truth.shape)
+    spikes = rng.random(x.shape) < 0.05
+    x[spikes] += np.abs(truth).max() * rng.choice([-1.0, 1.0], size=int(spikes.sum()))
+    plain = skelfilt.truncated_svd(x, rank=2)
+    robust = skelfilt.truncated_svd(x, rank=2, outliers=3.0)
+    e_plain = np.sqrt(np.mean((plain - truth) ** 2))
+    e_robust = np.sqrt(np.mean((robust - truth) ** 2))
+    assert e_robust < 0.3 * e_plain, (e_robust, e_plain)
+    with pytest.raises(ValueError, match="keep_observed"):
+        skelfilt.truncated_svd(x, outliers=3.0, keep_observed=True)
 
 
 def test_noisy_svt_denoises_observed_entries() -> None:

@@ -1055,6 +1055,8 @@ def truncated_svd(
     max_iterations: int = 500,
     tolerance: float = 1e-10,
     keep_observed: bool = False,
+    outliers: Optional[float] = None,
+    outlier_passes: int = 3,
     return_flags: Literal[False] = False,
 ) -> Array: ...
 @overload
@@ -1066,6 +1068,8 @@ def truncated_svd(
     max_iterations: int = 500,
     tolerance: float = 1e-10,
     keep_observed: bool = False,
+    outliers: Optional[float] = None,
+    outlier_passes: int = 3,
     return_flags: Literal[True],
 ) -> Tuple[Array, Flags]: ...
 @overload
@@ -1077,6 +1081,8 @@ def truncated_svd(
     max_iterations: int = 500,
     tolerance: float = 1e-10,
     keep_observed: bool = False,
+    outliers: Optional[float] = None,
+    outlier_passes: int = 3,
     return_flags: bool,
 ) -> Result: ...
 def truncated_svd(
@@ -1087,16 +1093,22 @@ def truncated_svd(
     max_iterations: int = 500,
     tolerance: float = 1e-10,
     keep_observed: bool = False,
+    outliers: Optional[float] = None,
+    outlier_passes: int = 3,
     return_flags: bool = False,
 ) -> Result:
     """Truncated-SVD denoising and gap filling of the whole recording: ``rank`` triplets, or the fewest reaching
-    ``energy``; default the Gavish-Donoho optimal hard threshold."""
+    ``energy``; default the Gavish-Donoho optimal hard threshold. ``outliers=k`` makes it a robust PCA by
+    alternating projections: coordinates more than ``k`` robust standard deviations from the low-rank fit are
+    re-estimated as if missing, up to ``outlier_passes`` times (needs ``keep_observed=False``)."""
     params = {
         "rank": rank,
         "energy": _opt_float(energy),
         "max_iterations": max_iterations,
         "tolerance": float(tolerance),
         "keep_observed": keep_observed,
+        "outliers": _opt_float(outliers),
+        "outlier_passes": None if outliers is None else int(outlier_passes),
     }
     return _run(x, "truncated_svd", params, fs=None, return_flags=return_flags)
 
