@@ -144,16 +144,24 @@ impl PcaFillWorkspace {
                 needed: 2,
             });
         }
-        for j in 0..data.ncols() {
-            let complete_values = || {
-                (0..rows)
-                    .filter(|&i| mask.row_complete(i))
-                    .map(move |i| data[(i, j)])
-            };
-            let mean = complete_values().sum::<f64>() / n as f64;
-            let ss: f64 = complete_values().map(|x| (x - mean) * (x - mean)).sum();
-            self.mean[j] = mean;
-            self.std[j] = (ss / (n - 1) as f64).sqrt();
+        // Row-major passes over the complete frames: each row's completeness is checked once per pass.
+        self.mean.fill(0.0);
+        for i in (0..rows).filter(|&i| mask.row_complete(i)) {
+            for (j, m) in self.mean.iter_mut().enumerate() {
+                *m += data[(i, j)];
+            }
+        }
+        for m in &mut self.mean {
+            *m /= n as f64;
+        }
+        self.std.fill(0.0);
+        for i in (0..rows).filter(|&i| mask.row_complete(i)) {
+            for (j, (s, m)) in self.std.iter_mut().zip(&self.mean).enumerate() {
+                *s += (data[(i, j)] - m) * (data[(i, j)] - m);
+            }
+        }
+        for s in &mut self.std {
+            *s = (*s / (n - 1) as f64).sqrt();
         }
         if self.params.standardise {
             for s in &mut self.std {
@@ -313,12 +321,7 @@ impl WindowMethod for PcaFillWorkspace {
                 n_complete += 1;
             }
         }
-        if n_complete < 2 {
-            return Err(LowRankError::TooFewCompleteFrames {
-                complete: n_complete,
-                needed: 2,
-            });
-        }
+        // `normalise` has checked that at least 2 frames are complete.
         // Zero rows below the complete frames change neither V nor the non-zero singular values, so one
         // fixed-shape SVD serves every count of complete frames.
         self.complete

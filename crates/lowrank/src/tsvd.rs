@@ -328,6 +328,10 @@ impl WindowMethod for TsvdWorkspace {
                 self.inliers.set(i, j, mask.get(i, j));
             }
         }
+        // Residuals at round-off of the data's scale are never outliers (exactly low-rank data would otherwise
+        // trim on noise of 1e-16).
+        #[expect(clippy::cast_precision_loss, reason = "entry counts far below 2^52")]
+        let floor = 1e-9 * frobenius_masked(data, mask) / (mask.count_observed().max(1) as f64).sqrt();
         for _ in 0..trim.passes {
             let mut n = 0;
             for j in 0..cols {
@@ -342,10 +346,6 @@ impl WindowMethod for TsvdWorkspace {
                 break;
             }
             let (_, median, _) = self.residuals[..n].select_nth_unstable_by(n / 2, f64::total_cmp);
-            // Residuals at round-off of the data's scale are never outliers (exactly low-rank data would
-            // otherwise trim on noise of 1e-16).
-            #[expect(clippy::cast_precision_loss, reason = "entry counts far below 2^52")]
-            let floor = 1e-9 * frobenius_masked(data, mask) / (n as f64).sqrt();
             let zeta = (trim.threshold * 1.4826 * *median).max(floor);
             let mut changed = false;
             for j in 0..cols {
