@@ -1,8 +1,8 @@
 //! Per-frame cost of the streaming low-rank operators of skelfilt-lowrank.
 //!
 //! * `lowrank/push/<method>/<W>`: one `Streaming::push` (warm-started window solve plus output) of a 17-point
-//!   (51-column) frame, window `W` in {20, 60, 240}, for SVT, SoftImpute (both with the default Gram-matrix SVD)
-//!   and RPCA (faer's SVD); `soft_impute_faer_svd/20` and `rpca_gram_svd/20` swap the SVD algorithm; the signal is the shared
+//!   (51-column) frame, window `W` in {20, 60, 240}, for SVT, SoftImpute and RPCA (all with the default Gram-matrix
+//!   SVD); `soft_impute_faer_svd/20` and `rpca_faer_svd/20` use faer's SVD instead; the signal is the shared
 //!   noisy test signal (rank 2 plus noise) with two points knocked out in recurring runs of 12 and 7 frames.
 //! * `lowrank/push/svt_noisy/20`: SVT for noisy data (`SvtParams::noise` at the Gavish-Donoho noise level).
 //! * `lowrank/push/{tsvd,robust_tsvd}/20`: truncated SVD (rank 2) on the same gappy signal, plain and with the
@@ -12,6 +12,8 @@
 //! * `lowrank/push/{svt,soft_impute,rpca}_subspace_svd/<W>`, `W` in {20, 60}: the same pushes with
 //!   `SvdAlgorithm::Subspace` (warm-started partial SVD of the triplets above the threshold).
 //! * `lowrank/push_hankel/soft_impute/20`: the same with a depth-4 time-delay embedding (17 x 204 matrix).
+//! * `lowrank/push_points/{svt,soft_impute,rpca}/<P>`, `P` in {31, 64} points (93 and 192 columns), window 20:
+//!   the scaling in the skeleton's size (17 points are the `push/<method>/20` rows).
 //!
 //! Every frame of the signal is pushed once before timing and must solve without error, so the numbers are those
 //! of converged solves. Run: `cargo bench -p skelfilt-benches --bench lowrank -- --quick`
@@ -30,11 +32,11 @@ const POINTS: usize = 17;
 const COLS: usize = 3 * POINTS;
 const FRAMES: usize = 400;
 
-/// The test signal with points 5 and 11 missing in recurring runs.
-fn frames() -> Vec<f64> {
-    let mut x = test_signal(FRAMES, COLS);
+/// The test signal of `cols` columns with points 5 and 11 missing in recurring runs.
+fn frames(cols: usize) -> Vec<f64> {
+    let mut x = test_signal(FRAMES, cols);
     for t in 0..FRAMES {
-        let mut knock = |p: usize| x[t * COLS + 3 * p..t * COLS + 3 * p + 3].fill(f64::NAN);
+        let mut knock = |p: usize| x[t * cols + 3 * p..t * cols + 3 * p + 3].fill(f64::NAN);
         if t % 37 < 12 {
             knock(5);
         }
@@ -46,12 +48,17 @@ fn frames() -> Vec<f64> {
 }
 
 /// A warm operator that has seen every frame once (each solve checked), and the frames to cycle through.
-fn warm<M: WindowMethod>(params: StreamingParams, method: &M::Params, x: &[f64]) -> Streaming<M> {
-    let mut op = Streaming::<M>::new(params, COLS, method).expect("valid parameters");
-    let mut out = [0.0; COLS];
-    let mut flags = [Provenance::Missing; COLS];
+fn warm<M: WindowMethod>(
+    params: StreamingParams,
+    method: &M::Params,
+    x: &[f64],
+    cols: usize,
+) -> Streaming<M> {
+    let mut op = Streaming::<M>::new(params, cols, method).expect("valid parameters");
+    let mut out = vec![0.0; cols];
+    let mut flags = vec![Provenance::Missing; cols];
     let (mut solves, mut iterations) = (0usize, 0usize);
-    for (t, frame) in x.chunks_exact(COLS).enumerate() {
+    for (t, frame) in x.chunks_exact(cols).enumerate() {
         match op.push(frame, &mut out, &mut flags) {
             Ok(info) => {
                 if let Some(solution) = info.solution {
@@ -67,7 +74,7 @@ fn warm<M: WindowMethod>(params: StreamingParams, method: &M::Params, x: &[f64])
         }
     }
     eprintln!(
-        "{} window {} depth {}: {:.1} iterations per push on average",
+        "{} window {} depth {} columns {cols}: {:.1} iterations per push on average",
         std::any::type_name::<M>(),
         params.window,
         params.hankel_depth,
@@ -83,13 +90,27 @@ fn bench_push<M: WindowMethod>(
     params: StreamingParams,
     method: &M::Params,
 ) {
-    let x = frames();
-    let mut op = warm::<M>(params, method, &x);
-    let mut out = [0.0; COLS];
-    let mut flags = [Provenance::Missing; COLS];
-    let mut frames = x.chunks_exact(COLS).cycle();
+    bench_push_points::<M>(c, group, name, params, method, POINTS, params.window);
+}
+
+/// [`bench_push`] for frames of `points` points, the benchmark named `lowrank/<group>/<name>/<id>`.
+fn bench_push_points<M: WindowMethod>(
+    c: &mut Criterion,
+    group: &str,
+    name: &str,
+    params: StreamingParams,
+    method: &M::Params,
+    points: usize,
+    id: usize,
+) {
+    let cols = 3 * points;
+    let x = frames(cols);
+    let mut op = warm::<M>(params, method, &x, cols);
+    let mut out = vec![0.0; cols];
+    let mut flags = vec![Provenance::Missing; cols];
+    let mut frames = x.chunks_exact(cols).cycle();
     let mut g = c.benchmark_group(format!("lowrank/{group}"));
-    g.bench_function(BenchmarkId::new(name, params.window), |b| {
+    g.bench_function(BenchmarkId::new(name, id), |b| {
         b.iter(|| {
             let frame = frames.next().expect("cycle");
             // Errors are impossible here in practice (every frame solved in `warm`); keep the result observable.
@@ -135,7 +156,7 @@ fn streaming(c: &mut Criterion) {
             ..TsvdParams::default()
         };
         let x = test_signal(FRAMES, COLS);
-        let mut op = warm::<TsvdWorkspace>(shape, &tsvd, &x);
+        let mut op = warm::<TsvdWorkspace>(shape, &tsvd, &x, COLS);
         let mut out = [0.0; COLS];
         let mut flags = [Provenance::Missing; COLS];
         let mut frames = x.chunks_exact(COLS).cycle();
@@ -190,11 +211,11 @@ fn streaming(c: &mut Criterion) {
         ..soft()
     };
     bench_push::<SoftImputeWorkspace>(c, "push", "soft_impute_faer_svd", shape, &soft_faer);
-    let rpca_gram = RpcaParams {
-        svd: SvdAlgorithm::Gram,
+    let rpca_faer = RpcaParams {
+        svd: SvdAlgorithm::Faer,
         ..rpca()
     };
-    bench_push::<RpcaWorkspace>(c, "push", "rpca_gram_svd", shape, &rpca_gram);
+    bench_push::<RpcaWorkspace>(c, "push", "rpca_faer_svd", shape, &rpca_faer);
     // The warm-started partial SVD (only the triplets above the threshold), side by side with the rows above.
     for window in [20, 60] {
         let shape = StreamingParams {
@@ -226,5 +247,23 @@ fn streaming(c: &mut Criterion) {
     bench_push::<SoftImputeWorkspace>(c, "push_hankel", "soft_impute", hankel, &soft());
 }
 
-criterion_group!(benches, streaming);
+/// Scaling in the number of points, W = 20 (17 points are the `push/<method>/20` rows).
+fn points(c: &mut Criterion) {
+    for points in [31, 64] {
+        let shape = StreamingParams::default();
+        bench_push_points::<SvtWorkspace>(c, "push_points", "svt", shape, &svt(), points, points);
+        bench_push_points::<SoftImputeWorkspace>(
+            c,
+            "push_points",
+            "soft_impute",
+            shape,
+            &soft(),
+            points,
+            points,
+        );
+        bench_push_points::<RpcaWorkspace>(c, "push_points", "rpca", shape, &rpca(), points, points);
+    }
+}
+
+criterion_group!(benches, streaming, points);
 criterion_main!(benches);

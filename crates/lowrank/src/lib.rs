@@ -44,6 +44,7 @@
 mod centred;
 mod dictionary;
 mod dictionary_model;
+mod eigen;
 mod error;
 pub mod hankel;
 mod lowdim_kalman;

@@ -5,7 +5,7 @@ use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::method::{Solution, Stopping, WindowMethod};
-use crate::svd::SvdScratch;
+use crate::svd::{SvdAlgorithm, SvdScratch};
 use crate::tsvd::RankRule;
 use crate::{LowRankError, Mask};
 
@@ -24,6 +24,8 @@ pub struct PcaFillParams {
     /// refitting the components on all frames with the current fills and filling again, until the largest change
     /// of a filled entry (in units of the scale `s` below) is below `stopping.tolerance`.
     pub refine: Option<Stopping>,
+    /// How the SVD is computed: [`SvdAlgorithm::Gram`] by default (only the kept components are computed).
+    pub svd: SvdAlgorithm,
     /// Parallelism of the SVD.
     pub par: Par,
 }
@@ -34,6 +36,7 @@ impl Default for PcaFillParams {
             rank: RankRule::GavishDonoho,
             standardise: false,
             refine: None,
+            svd: SvdAlgorithm::Gram,
             par: Par::Seq,
         }
     }
@@ -97,7 +100,7 @@ impl PcaFillWorkspace {
         let k = rows.min(cols);
         Ok(Self {
             params: *params,
-            svd: SvdScratch::new(rows, cols, params.par),
+            svd: SvdScratch::with_algorithm(rows, cols, params.par, params.svd),
             complete: Mat::zeros(rows, cols),
             z: Mat::zeros(rows, cols),
             gram: Mat::zeros(k, k),
@@ -332,7 +335,7 @@ impl WindowMethod for PcaFillWorkspace {
         let k = n_complete.min(cols);
         let mut rank = self.params.rank.select(&self.svd.values()[..k], n_complete, cols);
         fill_rows(
-            self.svd.v().subcols(0, rank),
+            self.svd.leading_v(rank)?,
             mask,
             self.z.as_mut(),
             self.gram.as_mut(),
@@ -346,7 +349,7 @@ impl WindowMethod for PcaFillWorkspace {
                 self.svd.compute(self.z.as_ref())?;
                 rank = self.params.rank.select(self.svd.values(), rows, cols);
                 residual = fill_rows(
-                    self.svd.v().subcols(0, rank),
+                    self.svd.leading_v(rank)?,
                     mask,
                     self.z.as_mut(),
                     self.gram.as_mut(),

@@ -21,8 +21,13 @@ pub struct RpcaParams {
     pub rho: f64,
     /// Stops when `||P_Omega(D - A - E)||_F / ||P_Omega(D)||_F < tolerance` (the paper uses `1e-7`).
     pub stopping: Stopping,
-    /// How the SVD of each iteration is computed. [`SvdAlgorithm::Faer`] by default: the threshold `1 / mu_k`
-    /// falls towards `1e-7 ||D||_2`, where the Gram path's small singular values are no longer accurate.
+    /// How the SVD of each iteration is computed. [`SvdAlgorithm::Gram`] by default: the threshold `1 / mu_k`
+    /// falls towards `1e-7 ||D||_2`, below which the Gram path's singular values lose relative accuracy, but the
+    /// entries of the shrunk matrix stay accurate to about `eps ||D||_2` (its triplets that small contribute
+    /// no more than that), which is what the stopping rule measures. Measured: the same recovery of a planted
+    /// low-rank plus sparse matrix to `1e-6` relative (`tests/parity.rs`), and the same `skelfilt eval` errors as
+    /// [`SvdAlgorithm::Faer`] to 0.01 mm on the 10 clean recordings (`rpca_w20h5`, 300 frames, four noises), at
+    /// a fraction of the cost.
     pub svd: SvdAlgorithm,
     /// Parallelism of the SVD and products.
     pub par: Par,
@@ -35,7 +40,7 @@ impl Default for RpcaParams {
             mu: None,
             rho: 1.5,
             stopping: Stopping::new(1000, 1e-7),
-            svd: SvdAlgorithm::Faer,
+            svd: SvdAlgorithm::Gram,
             par: Par::Seq,
         }
     }

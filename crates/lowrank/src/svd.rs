@@ -3,12 +3,12 @@
 
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::evd::{self, ComputeEigenvectors};
 use faer::linalg::matmul::matmul;
 use faer::linalg::svd::{self, ComputeSvdVectors};
 use faer::{Accum, Mat, MatMut, MatRef, Par, Spec};
 
 use crate::LowRankError;
+use crate::eigen::SymmetricEigen;
 
 /// How the thin SVD inside the shrinkage methods is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -16,15 +16,17 @@ pub enum SvdAlgorithm {
     /// faer's bidiagonalisation SVD (`faer::linalg::svd::svd`): backward stable, every singular value accurate
     /// to `eps * s_max`.
     Faer,
-    /// Eigendecomposition of the smaller Gram matrix (`A A^T` or `A^T A`, faer's `self_adjoint_evd`), then the
+    /// Eigendecomposition of the smaller Gram matrix (`A A^T` or `A^T A`, by Householder tridiagonalisation and implicit QL on preallocated storage), then the
     /// other factor by one product:
     ///
     /// ```text
     /// A A^T = U diag(s^2) U^T,   V = A^T U diag(1/s)        (Golub & Van Loan, Matrix Computations, 8.6)
     /// ```
-    /// Two to four times faster for windows of 20 to 240 frames by 51 columns, but a singular value `s_i` is only
-    /// accurate to about `eps * s_max^2 / s_i`: fine when every kept value is far above `1e-6 s_max`, as with the
-    /// data-scale thresholds of SVT and SoftImpute.
+    /// Faster for windows of 20 to 240 frames by 51 columns (figures in `docs/lowrank.md`), but a singular value
+    /// `s_i` is only accurate to about `eps * s_max^2 / s_i`, and values below `sqrt(eps) s_max` (about
+    /// `1.5e-8 s_max`) are not resolved: fine when every kept value is far above `1e-6 s_max`, as with the
+    /// data-scale thresholds and rank rules used on motion (noise of a tenth of a millimetre on a metre-scale
+    /// skeleton is `1e-4 s_max`). Use [`SvdAlgorithm::Faer`] to see an exact rank in noise-free data.
     #[default]
     Gram,
     /// Only the triplets above the shrinkage threshold, by block subspace iteration on the Gram matrix warm-started
@@ -62,9 +64,11 @@ pub(crate) struct SvdScratch {
 /// Buffers of the Gram-matrix path.
 struct GramBuffers {
     gram: Mat<f64>,
-    vectors: Mat<f64>,
-    eigenvalues: Diag<f64>,
-    mem: MemBuffer,
+    eigen: SymmetricEigen,
+    /// The decomposed matrix, for the vectors computed on demand.
+    input: Mat<f64>,
+    /// Leading triplets whose vectors are written.
+    ready: usize,
 }
 
 impl core::fmt::Debug for SvdScratch {
@@ -84,12 +88,11 @@ impl SvdScratch {
         let mut scratch = Self::new(rows, cols, par);
         if algorithm != SvdAlgorithm::Faer {
             let k = rows.min(cols);
-            let req = evd::self_adjoint_evd_scratch::<f64>(k, ComputeEigenvectors::Yes, par, Spec::default());
             scratch.gram = Some(GramBuffers {
                 gram: Mat::zeros(k, k),
-                vectors: Mat::zeros(k, k),
-                eigenvalues: Diag::zeros(k),
-                mem: MemBuffer::new(req),
+                eigen: SymmetricEigen::new(k),
+                input: Mat::zeros(rows, cols),
+                ready: 0,
             });
         }
         if algorithm == SvdAlgorithm::Subspace {
@@ -171,53 +174,70 @@ impl SvdScratch {
         }
     }
 
-    /// The triplets of `a` from its Gram matrix formed by [`SvdScratch::form_gram`].
+    /// The singular values of `a` from its Gram matrix formed by [`SvdScratch::form_gram`]; the vectors follow on
+    /// demand ([`SvdScratch::ensure_vectors`]), for the leading triplets only.
     fn decompose_gram(&mut self, a: MatRef<'_, f64>) -> Result<(), LowRankError> {
         let Some(g) = self.gram.as_mut() else {
             return Ok(());
         };
+        g.eigen.decompose_values(g.gram.as_ref())?;
+        g.input.copy_from(a);
+        g.ready = 0;
+        let k = self.values.len();
+        let lambda = g.eigen.values();
+        // Eigenvalues come non-decreasing: triplet i is eigenpair k - 1 - i.
+        for i in 0..k {
+            self.values[i] = lambda[k - 1 - i].max(0.0).sqrt();
+        }
+        Ok(())
+    }
+
+    /// Writes the singular vectors of the leading `count` triplets of the last Gram-path decomposition (a no-op
+    /// for faer's SVD, which computes them all, and for triplets already written).
+    ///
+    /// # Errors
+    /// [`LowRankError::SvdNotConverged`] when the eigenvectors cannot be computed.
+    fn ensure_vectors(&mut self, count: usize) -> Result<(), LowRankError> {
+        let Some(g) = self.gram.as_mut() else {
+            return Ok(());
+        };
+        let k = self.values.len();
+        let count = count.min(k);
+        if g.ready >= count {
+            return Ok(());
+        }
+        g.eigen.leading_vectors(count)?;
+        // A full decomposition by faer's solver may refine the values by a few ulps.
+        let lambda = g.eigen.values();
+        for i in 0..k {
+            self.values[i] = lambda[k - 1 - i].max(0.0).sqrt();
+        }
         let par = self.par;
         let wide = self.rows <= self.cols;
-        evd::self_adjoint_evd(
-            g.gram.as_ref(),
-            g.eigenvalues.as_mut(),
-            Some(g.vectors.as_mut()),
-            par,
-            MemStack::new(&mut g.mem),
-            Spec::default(),
-        )
-        .map_err(|_| LowRankError::SvdNotConverged)?;
-        let k = self.values.len();
-        let lambda = g.eigenvalues.column_vector();
-        let s_max = lambda[k - 1].max(0.0).sqrt();
-        // Eigenvalues come non-decreasing: triplet i is eigenpair k - 1 - i.
+        let s_max = self.values.first().copied().unwrap_or(0.0);
         let (small, large) = if wide {
             (&mut self.u, &mut self.v)
         } else {
             (&mut self.v, &mut self.u)
         };
-        for i in 0..k {
+        for i in 0..count {
             let e = k - 1 - i;
-            let s = lambda[e].max(0.0).sqrt();
-            self.values[i] = s;
             for r in 0..small.nrows() {
-                small[(r, i)] = g.vectors[(r, e)];
+                small[(r, i)] = g.eigen.vector(r, e);
             }
         }
         // The other factor: A^T U diag(1/s) (wide) or A V diag(1/s) (tall); columns of negligible s are zero.
-        if wide {
-            matmul(
-                large.as_mut(),
-                Accum::Replace,
-                a.transpose(),
-                small.as_ref(),
-                1.0,
-                par,
-            );
-        } else {
-            matmul(large.as_mut(), Accum::Replace, a, small.as_ref(), 1.0, par);
-        }
-        for i in 0..k {
+        let input = g.input.as_ref();
+        let lhs = if wide { input.transpose() } else { input };
+        matmul(
+            large.as_mut().subcols_mut(0, count),
+            Accum::Replace,
+            lhs,
+            small.as_ref().subcols(0, count),
+            1.0,
+            par,
+        );
+        for i in 0..count {
             let s = self.values[i];
             let scale = if s > 1e-12 * s_max && s > 0.0 {
                 1.0 / s
@@ -228,6 +248,7 @@ impl SvdScratch {
                 large[(r, i)] *= scale;
             }
         }
+        g.ready = count;
         Ok(())
     }
 
@@ -243,12 +264,13 @@ impl SvdScratch {
         rank: usize,
         weight: impl Fn(usize, f64) -> f64,
         out: MatMut<'_, f64>,
-    ) -> usize {
+    ) -> Result<usize, LowRankError> {
         let mut out = out;
         if rank == 0 {
             out.fill(0.0);
-            return 0;
+            return Ok(0);
         }
+        self.ensure_vectors(rank)?;
         for c in 0..rank {
             let w = weight(c, self.values[c]);
             for r in 0..self.rows {
@@ -263,7 +285,7 @@ impl SvdScratch {
             1.0,
             self.par,
         );
-        rank
+        Ok(rank)
     }
 
     /// Soft-thresholds the singular values by `tau` (the proximal operator of `tau ||.||_*`) into `out` and returns
@@ -272,7 +294,7 @@ impl SvdScratch {
     /// ```text
     /// D_tau(A) = U diag(max(s_i - tau, 0)) V^T      (Cai, Candes & Shen 2010, eq. 2.2)
     /// ```
-    pub(crate) fn soft_threshold(&mut self, tau: f64, out: MatMut<'_, f64>) -> usize {
+    pub(crate) fn soft_threshold(&mut self, tau: f64, out: MatMut<'_, f64>) -> Result<usize, LowRankError> {
         let rank = self.values.iter().take_while(|&&s| s > tau).count();
         self.reconstruct(rank, |_, s| s - tau, out)
     }
@@ -311,7 +333,7 @@ impl SvdScratch {
         );
         if self.partial.is_none() {
             self.compute(a)?;
-            return Ok(self.soft_threshold(tau, out));
+            return self.soft_threshold(tau, out);
         }
         self.form_gram(a);
         let attempt = self.partial.as_mut().is_some_and(|p| {
@@ -327,7 +349,11 @@ impl SvdScratch {
                 if let Some(p) = self.partial.as_mut() {
                     p.backoff = 1;
                 }
-                return Ok(self.reconstruct(rank, |_, s| s - tau, out));
+                // The kept triplets are written; the older decomposition's vectors must not replace them.
+                if let Some(g) = self.gram.as_mut() {
+                    g.ready = usize::MAX;
+                }
+                return self.reconstruct(rank, |_, s| s - tau, out);
             }
             if let Some(p) = self.partial.as_mut() {
                 p.skip = p.backoff;
@@ -336,6 +362,8 @@ impl SvdScratch {
         }
         self.decompose_gram(a)?;
         let rank = self.values.iter().take_while(|&&s| s > tau).count();
+        let block = self.values.len().min(rank.max(1) + MARGIN);
+        self.ensure_vectors(block)?;
         // Warm-start the next call from the exact leading vectors.
         let wide = self.rows <= self.cols;
         let small = if wide { &self.u } else { &self.v };
@@ -350,7 +378,7 @@ impl SvdScratch {
             p.warm = true;
             p.fallbacks += 1;
         }
-        Ok(self.reconstruct(rank, |_, s| s - tau, out))
+        self.reconstruct(rank, |_, s| s - tau, out)
     }
 
     /// `(partial solves, full fallbacks)` of [`SvdAlgorithm::Subspace`] so far.
@@ -554,14 +582,19 @@ impl SvdScratch {
     }
 
     /// Keeps the leading `rank` triplets unchanged (the best rank-`rank` approximation, Eckart-Young) into `out`.
-    pub(crate) fn truncate(&mut self, rank: usize, out: MatMut<'_, f64>) -> usize {
+    pub(crate) fn truncate(&mut self, rank: usize, out: MatMut<'_, f64>) -> Result<usize, LowRankError> {
         let rank = rank.min(self.values.len());
         self.reconstruct(rank, |_, s| s, out)
     }
 
-    /// Right singular vectors (`cols x min(rows, cols)`).
-    pub(crate) fn v(&self) -> MatRef<'_, f64> {
-        self.v.as_ref()
+    /// The leading `rank` right singular vectors (`cols x rank`).
+    ///
+    /// # Errors
+    /// [`LowRankError::SvdNotConverged`] when the vectors cannot be computed.
+    pub(crate) fn leading_v(&mut self, rank: usize) -> Result<MatRef<'_, f64>, LowRankError> {
+        let rank = rank.min(self.values.len());
+        self.ensure_vectors(rank)?;
+        Ok(self.v.as_ref().subcols(0, rank))
     }
 }
 

@@ -6,7 +6,7 @@ use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::error::check;
 use crate::method::{self, Solution, Step, Stopping, WindowMethod};
-use crate::svd::{SvdScratch, frobenius_masked};
+use crate::svd::{SvdAlgorithm, SvdScratch, frobenius_masked};
 use crate::{LowRankError, Mask};
 
 /// How many singular triplets a truncated SVD keeps.
@@ -138,6 +138,9 @@ pub struct TsvdParams {
     /// `Some`: robust PCA by alternating projections (see [`TsvdWorkspace`]): observed entries far from the
     /// low-rank estimate are treated as missing and re-estimated. Needs `keep_observed = false`.
     pub outliers: Option<OutlierTrim>,
+    /// How the SVD is computed: [`SvdAlgorithm::Gram`] by default (only the kept triplets' vectors are
+    /// computed; the truncation needs the leading singular values, which the Gram path gives to full accuracy).
+    pub svd: SvdAlgorithm,
     /// Parallelism of the SVD and products.
     pub par: Par,
 }
@@ -169,6 +172,7 @@ impl Default for TsvdParams {
             stopping: Stopping::new(500, 1e-10),
             keep_observed: false,
             outliers: None,
+            svd: SvdAlgorithm::Gram,
             par: Par::Seq,
         }
     }
@@ -266,7 +270,7 @@ impl TsvdWorkspace {
         let trimming = params.outliers.is_some();
         Ok(Self {
             params: *params,
-            svd: SvdScratch::new(rows, cols, params.par),
+            svd: SvdScratch::with_algorithm(rows, cols, params.par, params.svd),
             filled: Mat::zeros(rows, cols),
             inliers: Mask::all_observed(if trimming { rows } else { 0 }, if trimming { cols } else { 0 }),
             residuals: vec![0.0; if trimming { rows * cols } else { 0 }],
@@ -395,7 +399,7 @@ impl TsvdWorkspace {
         if mask.is_complete() {
             self.svd.compute(data)?;
             let rank = self.params.rank.select(self.svd.values(), rows, cols);
-            self.svd.truncate(rank, estimate.rb_mut());
+            self.svd.truncate(rank, estimate.rb_mut())?;
             if self.params.keep_observed {
                 method::keep_observed(data, mask, estimate.rb_mut());
             }
@@ -448,7 +452,7 @@ impl TsvdWorkspace {
                 svd.compute(filled.as_ref())?;
                 let picked = rule.select(svd.values(), rows, cols);
                 let current = *rank.get_or_insert(picked);
-                svd.truncate(current, estimate.rb_mut());
+                svd.truncate(current, estimate.rb_mut())?;
                 let residual = update_missing(mask, estimate.as_ref(), filled.as_mut(), scale);
                 let go_on = residual <= stopping.tolerance && picked > current;
                 if go_on {

@@ -2,8 +2,9 @@
 
 use skelfilt_lowrank::hankel::{hankel_average_into, hankel_embed, hankel_rows, hankel_solve};
 use skelfilt_lowrank::{
-    LowRankError, Mask, Mat, PcaFillParams, RankRule, SoftImputeParams, Stopping, SvtParams, Threshold,
-    TsvdParams, TsvdWorkspace, gavish_donoho_omega, pca_fill, soft_impute, svt_complete, tsvd_denoise,
+    LowRankError, Mask, Mat, PcaFillParams, RankRule, SoftImputeParams, Stopping, SvdAlgorithm, SvtParams,
+    Threshold, TsvdParams, TsvdWorkspace, gavish_donoho_omega, pca_fill, soft_impute, svt_complete,
+    tsvd_denoise,
 };
 
 /// Frames x columns of a rank-2 travelling wave (every column a phase-shifted sinusoid).
@@ -56,11 +57,18 @@ fn hankel_embedding_round_trips_and_keeps_the_rank() {
     let mut back = Mat::zeros(25, 4);
     hankel_average_into(h.as_ref(), 6, back.as_mut());
     assert!((&back - &x).norm_max() < 1e-15);
-    // A sinusoidal motion has an embedding of rank 2 whatever the depth.
-    let s = tsvd_denoise(h.as_ref(), &h_mask, &TsvdParams::default())
-        .expect("svd")
-        .singular_values;
-    assert!(s[1] > 1.0 && s[2] < 1e-10 * s[0], "{s:?}");
+    // A sinusoidal motion has an embedding of rank 2 whatever the depth: the bidiagonal SVD resolves the zero
+    // singular values to round-off, the Gram path (the default) only to about sqrt(eps) s_max.
+    for (svd, floor) in [(SvdAlgorithm::Faer, 1e-10), (SvdAlgorithm::Gram, 1e-7)] {
+        let params = TsvdParams {
+            svd,
+            ..TsvdParams::default()
+        };
+        let s = tsvd_denoise(h.as_ref(), &h_mask, &params)
+            .expect("svd")
+            .singular_values;
+        assert!(s[1] > 1.0 && s[2] < floor * s[0], "{svd:?}: {s:?}");
+    }
 }
 
 #[test]
