@@ -422,6 +422,30 @@ fn absurd_counts_are_errors_before_allocation() {
 }
 
 #[test]
+fn a_float_point_count_beyond_16_bits_is_an_error_even_with_no_frames() {
+    // Found by fuzzing: POINT:USED stored as a float of 3e9 with zero frames passed the data size check and made
+    // up a label for each point until memory ran out.
+    let mut bytes = build(&Spec::simple(Proc::Intel, -1.0));
+    bytes[6..8].copy_from_slice(&1u16.to_le_bytes()); // first frame 1
+    bytes[8..10].copy_from_slice(&0u16.to_le_bytes()); // last frame 0: no frames
+    let used = bytes.windows(4).position(|w| w == b"USED").unwrap();
+    let next = used + 4; // offset to the next parameter, then type, dimensions, data
+    let offset = u16::from_le_bytes([bytes[next], bytes[next + 1]]) + 2;
+    bytes[next..next + 2].copy_from_slice(&offset.to_le_bytes());
+    bytes[next + 2] = 4; // float
+    let data = next + 4;
+    bytes.splice(data..data + 2, 3.0e9f32.to_le_bytes());
+    // Two bytes longer: drop two bytes of the parameter block's zero padding to keep the data block in place.
+    let param_end = 512 * (1 + usize::from(bytes[512 + 2])) + 2;
+    assert_eq!(&bytes[param_end - 2..param_end], &[0, 0]);
+    bytes.drain(param_end - 2..param_end);
+    let (offset, location, expected) = binary_error(&bytes);
+    assert_eq!(location, "parameter POINT:USED");
+    assert_eq!(offset, u64::try_from(data).unwrap());
+    assert!(expected.contains("at most 65535"), "{expected}");
+}
+
+#[test]
 fn malformed_headers_name_the_position() {
     assert_eq!(binary_error(&[]).1, "header");
     assert_eq!(binary_error(b"PathFileType 4 (X/Y/Z)").0, 0);

@@ -370,6 +370,17 @@ pub fn read_c3d_bytes(bytes: &[u8], name: impl AsRef<Path>, options: &C3dOptions
     };
 
     let points = params.uint("POINT", "USED").unwrap_or(u32::from(h_points)) as usize;
+    if points > usize::from(u16::MAX) {
+        // Only a float-typed POINT:USED can say more: with no frames the size check below passes, and a label
+        // would be made up for each of billions of points.
+        let at = params.get("POINT", "USED").map_or(2, |p| p.offset);
+        return Err(r.err(
+            at,
+            "parameter POINT:USED",
+            "a point count of at most 65535 (C3D keeps it in 16 bits)",
+            points.to_string(),
+        ));
+    }
     let (scale, scale_at, scale_loc) = match params.float("POINT", "SCALE") {
         Some((s, at)) => (s, at, "parameter POINT:SCALE"),
         None => (h_scale, 12, "header words 7-8 (scale)"),
