@@ -226,28 +226,15 @@ impl SvdScratch {
                 small[(r, i)] = g.eigen.vector(r, e);
             }
         }
-        // The other factor: A^T U diag(1/s) (wide) or A V diag(1/s) (tall); columns of negligible s are zero.
-        let input = g.input.as_ref();
-        let lhs = if wide { input.transpose() } else { input };
-        matmul(
-            large.as_mut().subcols_mut(0, count),
-            Accum::Replace,
-            lhs,
-            small.as_ref().subcols(0, count),
-            1.0,
+        other_factor(
+            large,
+            small,
+            g.input.as_ref(),
+            wide,
+            &self.values[..count],
+            s_max,
             par,
         );
-        for i in 0..count {
-            let s = self.values[i];
-            let scale = if s > 1e-12 * s_max && s > 0.0 {
-                1.0 / s
-            } else {
-                0.0
-            };
-            for r in 0..large.nrows() {
-                large[(r, i)] *= scale;
-            }
-        }
         g.ready = count;
         Ok(())
     }
@@ -562,21 +549,8 @@ impl SvdScratch {
             }
         }
         if kept > 0 {
-            let lhs = if wide { a.transpose() } else { a };
-            matmul(
-                large.as_mut().subcols_mut(0, kept),
-                Accum::Replace,
-                lhs,
-                small.as_ref().subcols(0, kept),
-                1.0,
-                par,
-            );
-            for j in 0..kept {
-                let inv = 1.0 / self.values[j];
-                for i in 0..large.nrows() {
-                    large[(i, j)] *= inv;
-                }
-            }
+            let s_max = self.values[0];
+            other_factor(large, small, a, wide, &self.values[..kept], s_max, par);
         }
         Some(kept)
     }
@@ -680,6 +654,43 @@ impl PartialBuffers {
 /// Orthonormalises the first `k` columns of `q` in place by modified Gram-Schmidt with one reorthogonalisation;
 /// a column that collapses is replaced by the first unit vector that survives projection. Columns before `from`
 /// are taken as already orthonormal.
+/// Writes the other factor of the leading `values.len()` triplets from the small side's vectors, one matrix
+/// product and a column scaling; columns of a negligible value (`s <= 1e-12 s_max`, or zero) are left zero.
+///
+/// ```text
+/// wide (rows <= cols): V[:, i] = A^T U[:, i] / s_i        tall: U[:, i] = A V[:, i] / s_i
+/// ```
+fn other_factor(
+    large: &mut Mat<f64>,
+    small: &Mat<f64>,
+    a: MatRef<'_, f64>,
+    wide: bool,
+    values: &[f64],
+    s_max: f64,
+    par: Par,
+) {
+    let count = values.len();
+    let lhs = if wide { a.transpose() } else { a };
+    matmul(
+        large.as_mut().subcols_mut(0, count),
+        Accum::Replace,
+        lhs,
+        small.as_ref().subcols(0, count),
+        1.0,
+        par,
+    );
+    for (i, &s) in values.iter().enumerate() {
+        let scale = if s > 1e-12 * s_max && s > 0.0 {
+            1.0 / s
+        } else {
+            0.0
+        };
+        for r in 0..large.nrows() {
+            large[(r, i)] *= scale;
+        }
+    }
+}
+
 fn orthonormalise(q: &mut Mat<f64>, from: usize, k: usize) {
     let r = q.nrows();
     let mut next_unit = 0;
