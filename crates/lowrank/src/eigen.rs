@@ -104,26 +104,29 @@ const MAX_SWEEPS: usize = 60;
 impl SymmetricEigen {
     /// Buffers for `n x n` matrices.
     pub(crate) fn new(n: usize) -> Self {
+        let blocked = n > FAER_ABOVE;
+        // The tridiagonal and inverse-iteration buffers serve only orders up to FAER_ABOVE.
+        let m = if blocked { 0 } else { n };
         Self {
             n,
             v: vec![0.0; n * n],
             d: vec![0.0; n],
-            e: vec![0.0; n],
-            diag: vec![0.0; n],
-            sub: vec![0.0; n],
-            w: vec![0.0; n * n],
+            e: vec![0.0; m],
+            diag: vec![0.0; m],
+            sub: vec![0.0; m],
+            w: vec![0.0; m * m],
             from_w: false,
             full_done: false,
             full_next: false,
             lu: TridiagonalLu {
-                lower: vec![0.0; n],
-                diag: vec![0.0; n],
-                upper: vec![0.0; n],
-                upper2: vec![0.0; n],
-                swapped: vec![false; n],
+                lower: vec![0.0; m],
+                diag: vec![0.0; m],
+                upper: vec![0.0; m],
+                upper2: vec![0.0; m],
+                swapped: vec![false; m],
             },
-            x: vec![0.0; n],
-            blocked: (n > FAER_ABOVE).then(|| Blocked::new(n)),
+            x: vec![0.0; m],
+            blocked: blocked.then(|| Blocked::new(n)),
         }
     }
 
@@ -160,14 +163,14 @@ impl SymmetricEigen {
         if n == 0 {
             return Ok(());
         }
+        if self.blocked.is_some() {
+            self.from_w = false;
+            return self.decompose_blocked(a);
+        }
         for j in 0..n {
             for i in 0..n {
                 self.v[j * n + i] = if i >= j { a[(i, j)] } else { a[(j, i)] };
             }
-        }
-        if self.blocked.is_some() {
-            self.from_w = false;
-            return self.decompose_blocked(a);
         }
         self.tridiagonalise();
         self.diag.copy_from_slice(&self.d);
