@@ -104,8 +104,20 @@ fn bench_push_points<M: WindowMethod>(
     id: usize,
 ) {
     let cols = 3 * points;
-    let x = frames(cols);
-    let mut op = warm::<M>(params, method, &x, cols);
+    bench_frames::<M>(c, (group, name, id), params, method, &frames(cols), cols);
+}
+
+/// One push per iteration of a warm operator cycling through the frames `x` of `cols` columns, the benchmark
+/// named `lowrank/<group>/<name>/<id>`.
+fn bench_frames<M: WindowMethod>(
+    c: &mut Criterion,
+    (group, name, id): (&str, &str, usize),
+    params: StreamingParams,
+    method: &M::Params,
+    x: &[f64],
+    cols: usize,
+) {
+    let mut op = warm::<M>(params, method, x, cols);
     let mut out = vec![0.0; cols];
     let mut flags = vec![Provenance::Missing; cols];
     let mut frames = x.chunks_exact(cols).cycle();
@@ -156,20 +168,7 @@ fn streaming(c: &mut Criterion) {
             ..TsvdParams::default()
         };
         let x = test_signal(FRAMES, COLS);
-        let mut op = warm::<TsvdWorkspace>(shape, &tsvd, &x, COLS);
-        let mut out = [0.0; COLS];
-        let mut flags = [Provenance::Missing; COLS];
-        let mut frames = x.chunks_exact(COLS).cycle();
-        let mut g = c.benchmark_group("lowrank/push_complete");
-        g.bench_function(BenchmarkId::new("tsvd", window), |b| {
-            b.iter(|| {
-                black_box(
-                    op.push(black_box(frames.next().expect("cycle")), &mut out, &mut flags)
-                        .is_ok(),
-                )
-            });
-        });
-        g.finish();
+        bench_frames::<TsvdWorkspace>(c, ("push_complete", "tsvd", window), shape, &tsvd, &x, COLS);
     }
     for window in [20, 60, 240] {
         let shape = StreamingParams {
