@@ -1,4 +1,5 @@
-//! Parity with the numpy references of `scripts/fixtures/gen_lowrank.py` (`fixtures/lowrank/*.json`).
+//! Parity with the numpy references of `scripts/fixtures/gen_lowrank.py` and with fancyimpute
+//! (`scripts/fixtures/gen_fancyimpute.py`), in `fixtures/lowrank/*.json`.
 
 use serde_json::Value;
 use skelfilt_lowrank::{
@@ -80,6 +81,32 @@ fn truncated_svd_matches_numpy() {
     let en = tsvd_denoise(x.as_ref(), &mask, &energy).expect("energy");
     assert_eq!(en.solution.rank, count(&f["energy_rank"]));
     assert!(max_diff(en.denoised.as_ref(), matrix(&f["energy"]).as_ref()) < 1e-9);
+}
+
+#[test]
+fn soft_impute_matches_fancyimpute_at_the_fixed_point() {
+    // fancyimpute's SoftImpute (scripts/fixtures/gen_fancyimpute.py) run to its fixed point, observed entries
+    // returned unchanged: ours with the same lambda, `keep_observed` and a tolerance at round-off.
+    let f = fixture("soft_impute_fancyimpute.json");
+    let x = matrix(&f["x"]);
+    let mask = Mask::from_nan(x.as_ref());
+    let completed = matrix(&f["completed"]);
+    for svd in [SvdAlgorithm::Faer, SvdAlgorithm::Gram] {
+        let params = SoftImputeParams {
+            lambda: Threshold::Absolute(number(&f["lambda"])),
+            stopping: Stopping::new(100_000, 1e-26),
+            keep_observed: true,
+            svd,
+            ..SoftImputeParams::default()
+        };
+        let out = soft_impute(x.as_ref(), &mask, &params).expect("soft impute");
+        let diff = max_diff(out.matrix.as_ref(), completed.as_ref());
+        assert!(
+            diff < 1e-8,
+            "{svd:?}: {diff:e} after {} iterations",
+            out.solution.iterations
+        );
+    }
 }
 
 #[test]
