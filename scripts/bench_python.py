@@ -68,6 +68,48 @@ def numpy_soft_impute(x: np.ndarray, lam: float, max_iterations: int, tolerance:
     return z
 
 
+def numpy_svt(x: np.ndarray, max_iterations: int, tolerance: float) -> np.ndarray:
+    """SVT (Cai, Candes & Shen 2010, Algorithm 1, kicking start of section 5.1.2) in numpy, skelfilt's defaults:
+    tau = ||P_Omega(M)||_F, delta = 1.2 m n / |Omega|, stop when ||P_Omega(X - M)||_F / ||P_Omega(M)||_F < tol."""
+    observed = ~np.isnan(x)
+    pm = np.where(observed, x, 0.0)
+    norm_pm = float(np.linalg.norm(pm))
+    tau = norm_pm
+    delta = 1.2 * x.size / observed.sum()
+    y = np.ceil(tau / (delta * np.linalg.norm(pm, 2))) * delta * pm
+    for _ in range(max_iterations):
+        u, s, vt = np.linalg.svd(y, full_matrices=False)
+        xk = (u * np.maximum(s - tau, 0.0)) @ vt
+        r = np.where(observed, pm - xk, 0.0)
+        if float(np.linalg.norm(r)) / norm_pm < tolerance:
+            break
+        y += delta * r
+    return xk
+
+
+def numpy_rpca(d: np.ndarray, rho: float, max_iterations: int, tolerance: float) -> np.ndarray:
+    """Robust PCA by the inexact ALM of Lin, Chen & Ma (2010), Algorithm 5 (A, then E), in numpy with skelfilt's
+    defaults: lambda = 1 / sqrt(max(m, n)), mu_0 = 1.25 / ||D||_2, mu capped at 1e7 mu_0; returns A."""
+    lam = 1.0 / np.sqrt(max(d.shape))
+    spectral = float(np.linalg.norm(d, 2))
+    y = d / max(spectral, float(np.abs(d).max()) / lam)
+    e = np.zeros_like(d)
+    mu = 1.25 / spectral
+    mu_max = mu * 1e7
+    d_norm = float(np.linalg.norm(d))
+    for _ in range(max_iterations):
+        u, s, vt = np.linalg.svd(d - e + y / mu, full_matrices=False)
+        a = (u * np.maximum(s - 1.0 / mu, 0.0)) @ vt
+        t = d - a + y / mu
+        e = np.sign(t) * np.maximum(np.abs(t) - lam / mu, 0.0)
+        z = d - a - e
+        y += mu * z
+        if float(np.linalg.norm(z)) / d_norm < tolerance:
+            break
+        mu = min(mu * rho, mu_max)
+    return a
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -254,6 +296,37 @@ def main() -> None:
         float(np.abs(numpy_soft_impute(holes, lam, 1000, 1e-9) - skelfilt.soft_impute(holes)).max()),
     )
 
+    # SVT and robust PCA on the first 400 frames (one full SVD per iteration; SVT takes hundreds of iterations,
+    # so numpy's SVT is timed once and its output kept for the comparison).
+    short = flat[:400]
+    svt_holes = short.copy()
+    svt_holes[1:][rng.random(svt_holes[1:].shape) < 0.2] = np.nan
+    kept = {}
+
+    def svt_reference() -> None:
+        kept["svt"] = numpy_svt(svt_holes, 2000, 1e-3)
+
+    add(
+        f"SVT completion, 20 % missing, {short.shape[0]} x {channels}",
+        "numpy SVT (same tau, step, tol)",
+        *pair(svt_reference, lambda: skelfilt.svt_complete(svt_holes, tolerance=1e-3), 1, max(1, args.repeat // 2)),
+        float(np.abs(kept["svt"] - skelfilt.svt_complete(svt_holes, tolerance=1e-3)).max()),
+    )
+    corrupted = short.copy()
+    spikes = rng.random(corrupted.shape) < 0.05
+    corrupted[spikes] += rng.choice([-1.0, 1.0], spikes.sum()) * rng.uniform(0.05, 0.1, spikes.sum())
+    add(
+        f"Robust PCA, 5 % outliers, {short.shape[0]} x {channels}",
+        "numpy inexact ALM (same lambda, mu, rho, tol)",
+        *pair(
+            lambda: numpy_rpca(corrupted, 1.5, 1000, 1e-7),
+            lambda: skelfilt.rpca(corrupted),
+            max(1, args.repeat // 2),
+            args.repeat,
+        ),
+        float(np.abs(numpy_rpca(corrupted, 1.5, 1000, 1e-7) - skelfilt.rpca(corrupted)).max()),
+    )
+
     # The same input through fancyimpute's SoftImpute (full SVDs, zero start, the same lambda), if installed. Both
     # run to the fixed point here (the rows above stop early, at a relative change of 3e-5, about 0.8 mm from it):
     # fancyimpute until its missing entries change by less than 1e-9 of their norm, skelfilt until the squared
@@ -317,6 +390,12 @@ def main() -> None:
         "entries change by less than 1e-9 of their norm, skelfilt (`lambda_`, `tolerance=1e-18`, "
         "`keep_observed=True`) until the squared relative change is below 1e-18; both return the observed entries "
         "unchanged.",
+        "- SVT and robust PCA rows: the first 400 frames. SVT: 20 % of the entries removed, skelfilt's defaults "
+        "(tau = the Frobenius norm of the observed entries, step 1.2 m n / |Omega|, the kicking start) with the "
+        "tolerance 1e-3 on ||P_Omega(X - M)||_F / ||P_Omega(M)||_F (at 1e-4 neither converges within 2000 "
+        "iterations on data in metres); numpy's is timed once (tens of seconds). Robust PCA: 5 % of the entries "
+        "moved by +-U(5, 10) cm; the inexact ALM of Lin, Chen & Ma (2010, Algorithm 5) with lambda = "
+        "1 / sqrt(max(m, n)), mu_0 = 1.25 / ||D||_2, rho = 1.5, tolerance 1e-7; the low-rank part is compared.",
         "- Online Butterworth rows: every call filters one `(31, 3)` frame (93 channels, order 2, carried state, "
         "steady-state start); the Python loop and the frame indexing `x[t]` are inside both timings. "
         "`Butterworth.update(frame, out=...)` is the lean path: the frame is read in place, the result written "
