@@ -1,5 +1,5 @@
-//! Parity with the numpy references of `scripts/fixtures/gen_lowrank.py` and with fancyimpute
-//! (`scripts/fixtures/gen_fancyimpute.py`), in `fixtures/lowrank/*.json`.
+//! Parity with the numpy references of `scripts/fixtures/gen_lowrank.py` and `gen_rpca_alm.py` and with
+//! fancyimpute (`scripts/fixtures/gen_fancyimpute.py`), in `fixtures/lowrank/*.json`.
 
 use serde_json::Value;
 use skelfilt_lowrank::{
@@ -233,6 +233,32 @@ fn rpca_recovery(svd: SvdAlgorithm) {
         err_l < 1e-6,
         "low-rank relative error with missing entries {err_l:e}"
     );
+}
+
+#[test]
+fn rpca_matches_the_inexact_alm_iterates() {
+    // scripts/fixtures/gen_rpca_alm.py: Lin, Chen & Ma's Algorithm 5 by hand on data whose answer is not the
+    // truth (rank 3 plus noise plus outliers, 8 % missing), so the iterates themselves are compared.
+    let f = fixture("rpca_alm.json");
+    let d = matrix(&f["d"]);
+    let mask = Mask::from_nan(d.as_ref());
+    assert!(mask.count_observed() < d.nrows() * d.ncols());
+    for svd in [SvdAlgorithm::Faer, SvdAlgorithm::Gram] {
+        let params = RpcaParams {
+            rho: number(&f["rho"]),
+            stopping: Stopping::new(count(&f["max_iterations"]), number(&f["tolerance"])),
+            svd,
+            ..RpcaParams::default()
+        };
+        let out = rpca(d.as_ref(), &mask, &params).expect("rpca");
+        assert_eq!(out.solution.iterations, count(&f["iterations"]), "{svd:?}");
+        let diff_l = max_diff(out.low_rank.as_ref(), matrix(&f["low_rank"]).as_ref());
+        let diff_s = max_diff(out.sparse.as_ref(), matrix(&f["sparse"]).as_ref());
+        assert!(
+            diff_l < 1e-8 && diff_s < 1e-8,
+            "{svd:?}: A {diff_l:e}, E {diff_s:e}"
+        );
+    }
 }
 
 #[test]
