@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 export SKELFILT_DATA="${SKELFILT_DATA:-$(cd .. && pwd)/shared/data}"
 export CARGO_TERM_COLOR=never
 
-step() { printf '\n==> %s\n' "$*"; df -h . | tail -n 1 | awk '{print "    disk: " $4 " free of " $2}'; }
+step() { printf '\n==> %s (%s)\n' "$*" "$(date -u +%H:%M:%S)"; df -h . | tail -n 1 | awk '{print "    disk: " $4 " free of " $2}'; }
 # On CI (a clean clone, built once) incremental compilation only costs disk: several GB of target/debug/incremental.
 if [ -n "${CI:-}" ]; then
     export CARGO_INCREMENTAL=0
@@ -37,3 +37,4 @@ if [ -x scripts/test-python.sh ]; then
     step "python package"
     scripts/test-python.sh
 fi
+step "done"
