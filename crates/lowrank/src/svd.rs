@@ -206,12 +206,8 @@ impl SvdScratch {
         if g.ready >= count {
             return Ok(());
         }
+        // The eigenvalues stay as decompose_gram read them: the vectors' QL pass repeats the same rotations.
         g.eigen.leading_vectors(count)?;
-        // A full decomposition by faer's solver may refine the values by a few ulps.
-        let lambda = g.eigen.values();
-        for i in 0..k {
-            self.values[i] = lambda[k - 1 - i].max(0.0).sqrt();
-        }
         let par = self.par;
         let wide = self.rows <= self.cols;
         let s_max = self.values.first().copied().unwrap_or(0.0);
@@ -651,9 +647,6 @@ impl PartialBuffers {
     }
 }
 
-/// Orthonormalises the first `k` columns of `q` in place by modified Gram-Schmidt with one reorthogonalisation;
-/// a column that collapses is replaced by the first unit vector that survives projection. Columns before `from`
-/// are taken as already orthonormal.
 /// Writes the other factor of the leading `values.len()` triplets from the small side's vectors, one matrix
 /// product and a column scaling; columns of a negligible value (`s <= 1e-12 s_max`, or zero) are left zero.
 ///
@@ -691,6 +684,9 @@ fn other_factor(
     }
 }
 
+/// Orthonormalises the first `k` columns of `q` in place by modified Gram-Schmidt with one reorthogonalisation;
+/// a column that collapses is replaced by the first unit vector that survives projection. Columns before `from`
+/// are taken as already orthonormal.
 fn orthonormalise(q: &mut Mat<f64>, from: usize, k: usize) {
     let r = q.nrows();
     let mut next_unit = 0;
