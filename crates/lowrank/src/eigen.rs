@@ -61,7 +61,6 @@ pub(crate) struct SymmetricEigen {
 
 /// Buffers of faer's `self_adjoint_evd`.
 struct Blocked {
-    input: Mat<f64>,
     vectors: Mat<f64>,
     values: Diag<f64>,
     mem: MemBuffer,
@@ -70,7 +69,7 @@ struct Blocked {
 impl core::fmt::Debug for Blocked {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.debug_struct("Blocked")
-            .field("order", &self.input.nrows())
+            .field("order", &self.vectors.nrows())
             .finish_non_exhaustive()
     }
 }
@@ -80,7 +79,6 @@ impl Blocked {
         let req =
             evd::self_adjoint_evd_scratch::<f64>(n, ComputeEigenvectors::Yes, Par::Seq, Spec::default());
         Self {
-            input: Mat::zeros(n, n),
             vectors: Mat::zeros(n, n),
             values: Diag::zeros(n),
             mem: MemBuffer::new(req),
@@ -225,10 +223,11 @@ impl SymmetricEigen {
         self.from_w = false;
         self.full_next = true;
         self.full_done = true;
-        // Full decomposition: V still holds Q from tred2.
+        // Full decomposition: V still holds Q from tred2; d and e as tred2 left them (e[i] joins rows i - 1, i).
         self.d.copy_from_slice(&self.diag);
-        self.e.copy_from_slice(&self.sub);
-        self.ql_vectors()
+        self.e[0] = 0.0;
+        self.e[1..].copy_from_slice(&self.sub[..n - 1]);
+        self.ql(true)
     }
 
     /// The full decomposition of `a` by faer's blocked solver into `d` and `v` (orders above [`FAER_ABOVE`]).
@@ -237,9 +236,8 @@ impl SymmetricEigen {
         let Some(b) = self.blocked.as_mut() else {
             return Ok(());
         };
-        b.input.copy_from(a);
         evd::self_adjoint_evd(
-            b.input.as_ref(),
+            a,
             b.values.as_mut(),
             Some(b.vectors.as_mut()),
             Par::Seq,
@@ -255,17 +253,6 @@ impl SymmetricEigen {
             }
         }
         Ok(())
-    }
-
-    /// The QL iteration with rotations accumulated into `V` (which holds `Q`), from `d` and `e` set to `T`.
-    fn ql_vectors(&mut self) -> Result<(), LowRankError> {
-        // `ql` shifts `e` down by one first; undo that here by shifting up.
-        let n = self.n;
-        for i in (1..n).rev() {
-            self.e[i] = self.e[i - 1];
-        }
-        self.e[0] = 0.0;
-        self.ql(true)
     }
 
     /// Inverse iteration for the `count` largest eigenvalues into `w`; `false` when a residual is not accepted.
