@@ -47,7 +47,7 @@ fn frames(cols: usize) -> Vec<f64> {
     x
 }
 
-/// A warm operator that has seen every frame once (each solve checked), and the frames to cycle through.
+/// A warm operator that has seen every frame of `x` once (each solve checked).
 fn warm<M: WindowMethod>(
     params: StreamingParams,
     method: &M::Params,
