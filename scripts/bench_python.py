@@ -41,16 +41,27 @@ def best(f: Callable[[], object], repeat: int) -> float:
 
 def pair(
     reference: Callable[[], object], ours: Callable[[], object], repeat_ref: int, repeat_ours: int
-) -> Tuple[float, float]:
+) -> Tuple[float, float, float]:
     """Best wall times (seconds) of the reference and of skelfilt, timed alternately (one run of each per round)
-    so that both see the same machine load."""
+    so that both see the same machine load, and the largest absolute difference between their outputs (of the
+    last timed runs, compared entry by entry in C order, so a `(T, J, 3)` result matches a `(T, 3J)` one)."""
     t_ref, t_ours = [], []
+    last = {}
+
+    def keep(name: str, f: Callable[[], object]) -> Callable[[], None]:
+        def run() -> None:
+            last[name] = f()
+
+        return run
+
+    run_ref, run_ours = keep("ref", reference), keep("ours", ours)
     for i in range(max(repeat_ref, repeat_ours)):
         if i < repeat_ref:
-            t_ref.append(best(reference, 1))
+            t_ref.append(best(run_ref, 1))
         if i < repeat_ours:
-            t_ours.append(best(ours, 1))
-    return min(t_ref), min(t_ours)
+            t_ours.append(best(run_ours, 1))
+    diff = np.abs(np.asarray(last["ref"]).reshape(-1) - np.asarray(last["ours"]).reshape(-1)).max()
+    return min(t_ref), min(t_ours), float(diff)
 
 
 def numpy_soft_impute(x: np.ndarray, lam: float, max_iterations: int, tolerance: float) -> np.ndarray:
@@ -165,7 +176,6 @@ def main() -> None:
             out[t] = p.update(x[t])[0]
         return out.reshape(frames, -1)
 
-    want = scipy_online()
     for api, ours in [
         ("`Butterworth.update(frame, out=...)`", ours_online_out),
         ("`Butterworth.update(frame)`", ours_online_new),
@@ -175,7 +185,6 @@ def main() -> None:
             f"Butterworth causal, online, {frames} frames x {points} points: {api}",
             "scipy sosfilt per frame, carried zi",
             *pair(scipy_online, ours, args.repeat, args.repeat),
-            float(np.abs(want - ours()).max()),
         )
 
     # Butterworth, zero phase, offline.
@@ -189,7 +198,6 @@ def main() -> None:
             args.repeat,
             args.repeat,
         ),
-        float(np.abs(ss.sosfiltfilt(sos4, flat, axis=0) - skelfilt.butterworth(flat, fs=fs, cutoff=6.0)).max()),
     )
 
     # Savitzky-Golay, offline.
@@ -202,7 +210,6 @@ def main() -> None:
             args.repeat,
             args.repeat,
         ),
-        float(np.abs(ss.savgol_filter(flat, 15, 3, axis=0) - skelfilt.savgol(flat, window=15, order=3)).max()),
     )
     add(
         f"Savitzky-Golay velocity w=15 p=3, offline, {frames} x {channels}",
@@ -212,12 +219,6 @@ def main() -> None:
             lambda: skelfilt.savgol(x, window=15, order=3, deriv=1, fs=fs),
             args.repeat,
             args.repeat,
-        ),
-        float(
-            np.abs(
-                ss.savgol_filter(flat, 15, 3, deriv=1, delta=1 / fs, axis=0)
-                - skelfilt.savgol(flat, window=15, order=3, deriv=1, fs=fs)
-            ).max()
         ),
     )
 
@@ -254,7 +255,6 @@ def main() -> None:
         f"Kalman CV, online, {kframes} frames x {channels} channels",
         "filterpy KalmanFilter per channel",
         *pair(filterpy_online, ours_kalman, max(1, args.repeat // 2), args.repeat),
-        float(np.abs(filterpy_online() - ours_kalman()).max()),
     )
 
     # One Euro, online.
@@ -276,7 +276,6 @@ def main() -> None:
         f"One Euro, online, {frames} frames x {channels} channels",
         "OneEuroFilter (PyPI) per channel",
         *pair(package_one_euro, ours_one_euro, args.repeat, args.repeat),
-        float(np.abs(package_one_euro() - ours_one_euro()).max()),
     )
 
     # SoftImpute, offline, 10 % missing.
@@ -293,24 +292,22 @@ def main() -> None:
             max(1, args.repeat // 2),
             args.repeat,
         ),
-        float(np.abs(numpy_soft_impute(holes, lam, 1000, 1e-9) - skelfilt.soft_impute(holes)).max()),
     )
 
     # SVT and robust PCA on the first 400 frames (one full SVD per iteration; SVT takes hundreds of iterations,
-    # so numpy's SVT is timed once and its output kept for the comparison).
+    # so numpy's SVT is timed once).
     short = flat[:400]
     svt_holes = short.copy()
     svt_holes[1:][rng.random(svt_holes[1:].shape) < 0.2] = np.nan
-    kept = {}
-
-    def svt_reference() -> None:
-        kept["svt"] = numpy_svt(svt_holes, 2000, 1e-3)
-
     add(
         f"SVT completion, 20 % missing, {short.shape[0]} x {channels}",
         "numpy SVT (same tau, step, tol)",
-        *pair(svt_reference, lambda: skelfilt.svt_complete(svt_holes, tolerance=1e-3), 1, max(1, args.repeat // 2)),
-        float(np.abs(kept["svt"] - skelfilt.svt_complete(svt_holes, tolerance=1e-3)).max()),
+        *pair(
+            lambda: numpy_svt(svt_holes, 2000, 1e-3),
+            lambda: skelfilt.svt_complete(svt_holes, tolerance=1e-3),
+            1,
+            max(1, args.repeat // 2),
+        ),
     )
     corrupted = short.copy()
     spikes = rng.random(corrupted.shape) < 0.05
@@ -324,7 +321,6 @@ def main() -> None:
             max(1, args.repeat // 2),
             args.repeat,
         ),
-        float(np.abs(numpy_rpca(corrupted, 1.5, 1000, 1e-7) - skelfilt.rpca(corrupted)).max()),
     )
 
     # The same input through fancyimpute's SoftImpute (full SVDs, zero start, the same lambda), if installed. Both
@@ -356,7 +352,6 @@ def main() -> None:
             f"SoftImpute to convergence, 10 % missing, {frames} x {channels}",
             f"fancyimpute {fancyimpute.__version__} SoftImpute (same lambda)",
             *pair(fancy, ours_converged, max(1, args.repeat // 2), args.repeat),
-            float(np.abs(fancy() - ours_converged()).max()),
         )
 
     lines = [
