@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Fuzzes the file readers (cargo-fuzz targets in fuzz/: trc, c3d, csv by default; mcap on request) for a bounded time each.
+# Fuzzes the file readers (cargo-fuzz targets in fuzz/: trc, c3d, csv; mcap on request) for a bounded time each.
 #
 #   scripts/fuzz.sh            # 60 s per target: trc, c3d, csv
 #   FUZZ_SECONDS=300 scripts/fuzz.sh c3d
