@@ -4,6 +4,7 @@
 //!   (51-column) frame, window `W` in {20, 60, 240}, for SVT, SoftImpute and RPCA (all with the default Gram-matrix
 //!   SVD); `soft_impute_faer_svd/20` and `rpca_faer_svd/20` use faer's SVD instead; the signal is the shared
 //!   noisy test signal (rank 2 plus noise) with two points knocked out in recurring runs of 12 and 7 frames.
+//! * `lowrank/push/svt_accelerated/<W>`: SVT by the accelerated dual ascent (`SvtParams::accelerated`).
 //! * `lowrank/push/svt_noisy/20`: SVT for noisy data (`SvtParams::noise` at the Gavish-Donoho noise level).
 //! * `lowrank/push/{tsvd,robust_tsvd}/20`: truncated SVD (rank 2) on the same gappy signal, plain and with the
 //!   outlier step (`TsvdParams::outliers`, robust PCA by alternating projections).
@@ -177,6 +178,12 @@ fn streaming(c: &mut Criterion) {
             hankel_depth: 1,
         };
         bench_push::<SvtWorkspace>(c, "push", "svt", shape, &svt());
+        // The same completion by the accelerated dual ascent (`SvtParams::accelerated`), side by side.
+        let accelerated = SvtParams {
+            accelerated: true,
+            ..svt()
+        };
+        bench_push::<SvtWorkspace>(c, "push", "svt_accelerated", shape, &accelerated);
         if window == 20 {
             // SVT for noisy data: the noise bound at the window's Gavish-Donoho noise level.
             let noisy = SvtParams {

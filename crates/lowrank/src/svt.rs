@@ -24,8 +24,33 @@ pub struct SvtParams {
     /// scale-free: in metres it is above the whole spectrum of a skeleton recording and SVT needs thousands of
     /// iterations; in millimetres it barely thresholds.
     pub tau: Option<Threshold>,
-    /// Step size `delta`; `None` is the paper's `1.2 m n / |Omega|` (1.2 over the observed fraction).
+    /// Step size `delta`; `None` is the paper's `1.2 m n / |Omega|` (1.2 over the observed fraction), or `1`
+    /// with [`SvtParams::accelerated`].
     pub step: Option<f64>,
+    /// Nesterov-accelerated dual ascent with adaptive restart instead of the paper's plain one (default
+    /// `false`). SVT is gradient ascent on the dual of `min tau ||X||_* + ||X||_F^2 / 2` subject to the
+    /// constraint, whose gradient `P_Omega(M - D_tau(Y))` is 1-Lipschitz; the accelerated iteration has the
+    /// same fixed point (and stopping rule) and reaches it in fewer iterations (measured on skeleton windows:
+    /// about half as many per streaming push, a third offline):
+    ///
+    /// ```text
+    /// Z^k     = W^{k-1} + delta P_Omega(M - X^k),  X^k = D_tau(W^{k-1})
+    /// t_k     = (1 + sqrt(1 + 4 t_{k-1}^2)) / 2,  beta_k = (t_{k-1} - 1) / t_k,  t_0 = 1
+    /// restart (beta_k = 0, t_k = 1) when <Z^k - W^{k-1}, Z^k - Z^{k-1}> < 0  (the gradient disagrees)
+    /// W^k     = Z^k + beta_k (Z^k - Z^{k-1})
+    /// ```
+    /// (Huang, Ma & Goldfarb 2013, "Accelerated linearized Bregman method", J. Sci. Comput. 54, which
+    /// accelerates the linearized Bregman iteration that SVT is; the momentum of Beck & Teboulle 2009, FISTA;
+    /// the gradient restart of O'Donoghue & Candes 2015, "Adaptive restart for accelerated gradient schemes",
+    /// Found. Comput. Math. 15.) The step must be at most `1 / L = 1` for the accelerated rate, hence the
+    /// default `1`; the paper's larger plain step makes the accelerated iteration oscillate. Each solve (each
+    /// streaming push) restarts the momentum. Costs one more `rows x cols` buffer in the workspace.
+    ///
+    /// Exact completion only: with [`SvtParams::noise`] the plain iteration runs (same result as `false`).
+    /// That form stops as soon as the noise bound holds, not at the optimum, and the accelerated iteration
+    /// meets the bound sooner but farther from the optimum (test problem of `tests/svt_noisy.rs`: RMS error
+    /// 0.0481 after 35 iterations against 0.0452 after 447).
+    pub accelerated: bool,
     /// Stops when `||P_Omega(X_k - M)||_F / ||P_Omega(M)||_F <= tolerance` (the paper's eq. 5.5).
     pub stopping: Stopping,
     /// Return observed entries unchanged instead of their low-rank estimate.
@@ -50,6 +75,7 @@ impl Default for SvtParams {
         Self {
             tau: None,
             step: None,
+            accelerated: false,
             stopping: Stopping::new(2000, 1e-4),
             keep_observed: false,
             noise: None,
@@ -119,6 +145,8 @@ pub struct SvtWorkspace {
     params: SvtParams,
     svd: SvdScratch,
     y: Mat<f64>,
+    // Accelerated only (else empty): the previous iterate `Z^{k-1}` (`y` holds the extrapolated point `W`).
+    z_prev: Mat<f64>,
     // The cone's scalar `s` (noisy SVT only).
     s: f64,
 }
@@ -134,6 +162,7 @@ impl SvtWorkspace {
             params: *params,
             svd: SvdScratch::with_algorithm(rows, cols, params.par, params.svd),
             y: Mat::zeros(rows, cols),
+            z_prev: buffer(params.accelerated, rows, cols),
             s: 0.0,
         })
     }
@@ -254,10 +283,13 @@ impl WindowMethod for SvtWorkspace {
                 sigma * observed.sqrt()
             }
         };
+        // The noisy form stops on feasibility of its bound, which momentum reaches farther from the optimum.
+        let accelerated = self.params.accelerated && eps == 0.0;
+        let paper_step = 1.2 * (rows * cols) as f64 / observed;
         let delta = self
             .params
             .step
-            .unwrap_or_else(|| 1.2 * (rows * cols) as f64 / observed);
+            .unwrap_or(if accelerated { 1.0 } else { paper_step });
         if observed_norm == 0.0 {
             estimate.fill(0.0);
             return Ok(Solution {
@@ -267,7 +299,11 @@ impl WindowMethod for SvtWorkspace {
             });
         }
         self.start_dual(data, mask, tau, delta, observed_norm, warm)?;
-        let (svd, y, cone) = (&mut self.svd, &mut self.y, &mut self.s);
+        let (svd, y, cone, z_prev) = (&mut self.svd, &mut self.y, &mut self.s, &mut self.z_prev);
+        let mut t = 1.0_f64; // t_k of the accelerated iteration
+        if accelerated {
+            z_prev.copy_from(y.as_ref());
+        }
         method::iterate(
             self.params.stopping,
             self.params.keep_observed,
@@ -276,16 +312,26 @@ impl WindowMethod for SvtWorkspace {
             estimate,
             |iteration, mut estimate| {
                 if iteration > 1 {
-                    // Y^k = Y^{k-1} + delta P_Omega(M - X^k), with X^k the previous iteration's estimate.
+                    // Y^k = Y^{k-1} + delta P_Omega(M - X^k), with X^k the previous iteration's estimate
+                    // (accelerated: Z^k = W^{k-1} + delta P_Omega(M - X^k), and <Z^k - W^{k-1}, Z^k - Z^{k-1}>).
+                    let mut agree = 0.0;
                     for j in 0..cols {
                         for i in 0..rows {
                             if mask.get(i, j) {
-                                y[(i, j)] += delta * (data[(i, j)] - estimate[(i, j)]);
+                                let step = delta * (data[(i, j)] - estimate[(i, j)]);
+                                y[(i, j)] += step;
+                                if accelerated {
+                                    agree += step * (y[(i, j)] - z_prev[(i, j)]);
+                                }
                             }
                         }
                     }
                     if eps > 0.0 {
                         project_onto_cone(y.as_mut(), cone, delta * eps);
+                    }
+                    if accelerated {
+                        // y holds Z^k (zero off Omega, as Z^{k-1} is): whole columns are extrapolated.
+                        extrapolate(y, z_prev, &mut t, agree);
                     }
                 }
                 let rank = svd.shrink(y.as_ref(), tau, estimate.rb_mut())?;
@@ -309,6 +355,37 @@ impl WindowMethod for SvtWorkspace {
 
     fn keeps_observed(&self) -> bool {
         self.params.keep_observed
+    }
+}
+
+/// The momentum step of the accelerated iteration (see [`SvtParams::accelerated`]): `y` holds `Z^k` and
+/// becomes `W^k`, `z_prev` holds `Z^{k-1}` and becomes `Z^k`; `agree` is `<Z^k - W^{k-1}, Z^k - Z^{k-1}>`.
+fn extrapolate(y: &mut Mat<f64>, z_prev: &mut Mat<f64>, t: &mut f64, agree: f64) {
+    let beta = if agree < 0.0 {
+        *t = 1.0;
+        0.0
+    } else {
+        let t_next = 0.5 * (1.0 + (1.0 + 4.0 * *t * *t).sqrt());
+        let beta = (*t - 1.0) / t_next;
+        *t = t_next;
+        beta
+    };
+    for j in 0..y.ncols() {
+        let (z, p) = (y.col_as_slice_mut(j), z_prev.col_as_slice_mut(j));
+        for (z, p) in z.iter_mut().zip(p) {
+            let now = *z;
+            *z = now + beta * (now - *p);
+            *p = now;
+        }
+    }
+}
+
+/// A `rows x cols` matrix of zeros when `needed`, else an empty one.
+fn buffer(needed: bool, rows: usize, cols: usize) -> Mat<f64> {
+    if needed {
+        Mat::zeros(rows, cols)
+    } else {
+        Mat::zeros(0, 0)
     }
 }
 

@@ -151,10 +151,24 @@ fn svt_push_does_not_allocate() {
         stopping: Stopping::new(5000, 1e-3),
         ..SvtParams::default()
     };
+    let accelerated = SvtParams {
+        accelerated: true,
+        ..params
+    };
+    let accelerated_noisy = SvtParams {
+        noise: Some(Threshold::GavishDonoho(1.0)),
+        ..accelerated
+    };
     for shape in shapes() {
-        let (allocations, filled) = count::<SvtWorkspace>(shape, &params);
-        assert_eq!(allocations, 0, "{shape:?}");
-        assert!(filled > 0);
+        for (name, p) in [
+            ("plain", &params),
+            ("accelerated", &accelerated),
+            ("accelerated noisy", &accelerated_noisy),
+        ] {
+            let (allocations, filled) = count::<SvtWorkspace>(shape, p);
+            assert_eq!(allocations, 0, "{name} {shape:?}");
+            assert!(filled > 0, "{name}");
+        }
     }
 }
 

@@ -180,6 +180,71 @@ fn svt_matches_numpy_reference() {
 }
 
 #[test]
+fn accelerated_svt_matches_numpy_reference_iterate_for_iterate() {
+    // scripts/fixtures/gen_svt_accelerated.py: Nesterov momentum with gradient restart on SVT's dual.
+    let f = fixture("svt_accelerated.json");
+    let x = matrix(&f["x"]);
+    let mask = Mask::from_nan(x.as_ref());
+    for svd in [SvdAlgorithm::Faer, SvdAlgorithm::Gram] {
+        let params = SvtParams {
+            tau: Some(Threshold::Absolute(number(&f["tau"]))),
+            accelerated: true,
+            stopping: Stopping::new(count(&f["max_iterations"]), number(&f["tolerance"])),
+            svd,
+            ..SvtParams::default()
+        };
+        // The default step of the accelerated iteration is the fixture's 1.
+        assert!((number(&f["delta"]) - 1.0).abs() < f64::EPSILON);
+        let out = svt_complete(x.as_ref(), &mask, &params).expect("accelerated svt");
+        assert_eq!(out.solution.iterations, count(&f["iterations"]), "{svd:?}");
+        assert_eq!(out.solution.rank, count(&f["rank"]), "{svd:?}");
+        let diff = max_diff(out.matrix.as_ref(), matrix(&f["completed"]).as_ref());
+        assert!(diff < 1e-8, "{svd:?}: {diff:e}");
+        // Fewer iterations than the paper's plain iteration with its own step on the same problem.
+        assert!(
+            4 * out.solution.iterations < count(&f["plain_iterations"]),
+            "{svd:?}"
+        );
+        let plain = SvtParams {
+            accelerated: false,
+            ..params
+        };
+        let base = svt_complete(x.as_ref(), &mask, &plain).expect("plain svt");
+        assert_eq!(base.solution.iterations, count(&f["plain_iterations"]), "{svd:?}");
+    }
+}
+
+#[test]
+fn accelerated_and_plain_svt_reach_the_same_completion() {
+    // Same fixed point: run both to a tight tolerance and compare with the truth-free answer of each other.
+    let f = fixture("svt.json");
+    let x = matrix(&f["x"]);
+    let mask = Mask::from_nan(x.as_ref());
+    let plain = SvtParams {
+        tau: Some(Threshold::Absolute(number(&f["tau"]))),
+        stopping: Stopping::new(100_000, 1e-9),
+        ..SvtParams::default()
+    };
+    let accelerated = SvtParams {
+        accelerated: true,
+        ..plain
+    };
+    let a = svt_complete(x.as_ref(), &mask, &plain).expect("plain");
+    let b = svt_complete(x.as_ref(), &mask, &accelerated).expect("accelerated");
+    let scale = max_diff(
+        a.matrix.as_ref(),
+        Mat::<f64>::zeros(x.nrows(), x.ncols()).as_ref(),
+    );
+    let diff = max_diff(a.matrix.as_ref(), b.matrix.as_ref());
+    eprintln!(
+        "plain {} iterations, accelerated {}, largest difference {diff:e} of {scale:.3}",
+        a.solution.iterations, b.solution.iterations
+    );
+    assert!(diff < 1e-6 * scale, "{diff:e}");
+    assert!(10 * b.solution.iterations < a.solution.iterations);
+}
+
+#[test]
 fn svt_reports_non_convergence() {
     let f = fixture("svt.json");
     let x = matrix(&f["x"]);

@@ -62,6 +62,35 @@ fn params(noise: Option<Threshold>) -> SvtParams {
 }
 
 #[test]
+fn acceleration_leaves_the_noisy_form_to_the_plain_iteration() {
+    // `SvtParams::accelerated` speeds up exact completion (same fixed point, same error to the truth) and
+    // leaves SVT for noisy data as it is: that form stops on its bound, which momentum meets farther from
+    // the optimum.
+    for seed in [1, 2, 3] {
+        let (truth, noisy, mask) = problem(seed, 0.25);
+        for noise in [None, Some(Threshold::Absolute(SIGMA))] {
+            let plain = svt_complete(noisy.as_ref(), &mask, &params(noise)).unwrap();
+            let accelerated = SvtParams {
+                accelerated: true,
+                ..params(noise)
+            };
+            let fast = svt_complete(noisy.as_ref(), &mask, &accelerated).unwrap();
+            let (e_plain, e_fast) = (rms(&plain.matrix, &truth), rms(&fast.matrix, &truth));
+            eprintln!(
+                "seed {seed} noise {noise:?}: plain {e_plain:.4} ({} it), accelerated {e_fast:.4} ({} it)",
+                plain.solution.iterations, fast.solution.iterations
+            );
+            if noise.is_some() {
+                assert_eq!(fast, plain);
+            } else {
+                assert!((e_fast - e_plain).abs() < 0.01 * e_plain, "{e_fast} vs {e_plain}");
+                assert!(2 * fast.solution.iterations < plain.solution.iterations);
+            }
+        }
+    }
+}
+
+#[test]
 fn noisy_svt_denoises_where_exact_completion_reproduces_the_noise() {
     for seed in [1, 2, 3] {
         let (truth, noisy, mask) = problem(seed, 0.25);

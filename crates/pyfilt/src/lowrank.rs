@@ -63,7 +63,7 @@ fn run_stream<M: WindowMethod>(
 #[pyo3(signature = (
     x, *, method, window, lag, hankel_depth, max_iterations, tolerance, keep_observed=false, tau=None,
     tau_relative=None, step=None, lambda_=None, lambda_relative=None, rho=None, noise=None, noise_gd=None,
-    units="m"
+    accelerated=false, units="m"
 ))]
 #[expect(
     clippy::too_many_arguments,
@@ -87,6 +87,7 @@ pub fn _streaming_lowrank<'py>(
     rho: Option<f64>,
     noise: Option<f64>,
     noise_gd: Option<f64>,
+    accelerated: bool,
     units: &str,
 ) -> PyResult<Bound<'py, PyTuple>> {
     let per_metre = 1.0 / parse_units(units)?.metres();
@@ -119,12 +120,18 @@ pub fn _streaming_lowrank<'py>(
                 let p = SvtParams {
                     tau,
                     step,
+                    accelerated,
                     stopping,
                     keep_observed,
                     noise,
                     ..SvtParams::default()
                 };
                 run(&|| run_stream::<skelfilt_lowrank::SvtWorkspace>(&p, shape, frames, cols, data))?
+            }
+            _ if accelerated => {
+                return Err(PyValueError::new_err(format!(
+                    "accelerated applies to method \"svt\" only, not {method:?}"
+                )));
             }
             "soft_impute" => {
                 let lambda = match (lambda_, lambda_relative) {

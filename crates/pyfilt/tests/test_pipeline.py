@@ -221,6 +221,27 @@ def test_noisy_svt_denoises_observed_entries() -> None:
         skelfilt.svt_complete(x, window=40, noise=0.05, noise_gd=1.0)
 
 
+def test_accelerated_svt_gives_the_same_completion() -> None:
+    # `accelerated=True`: the Nesterov-accelerated dual ascent, same fixed point as the paper's iteration.
+    truth = low_rank(300, 60, seed=13)
+    rng = np.random.default_rng(14)
+    x = truth.copy()
+    x[rng.random(x.shape) < 0.2] = np.nan
+    plain = skelfilt.svt_complete(x, tolerance=1e-7, max_iterations=100_000)
+    fast = skelfilt.svt_complete(x, tolerance=1e-7, max_iterations=100_000, accelerated=True)
+    assert np.abs(fast - plain).max() < 1e-4 * np.abs(plain).max()
+    # The streaming operator takes the key too, and the result follows the plain one's within its tolerance.
+    win_plain = skelfilt.svt_complete(x, window=30, tolerance=1e-6, max_iterations=20_000)
+    win_fast = skelfilt.svt_complete(x, window=30, tolerance=1e-6, max_iterations=20_000, accelerated=True)
+    assert np.isfinite(win_fast[30:]).all()
+    assert np.abs(win_fast[30:] - win_plain[30:]).max() < 1e-2 * np.abs(win_plain[30:]).max()
+    with pytest.raises(ValueError, match="accelerated"):
+        skelfilt._skelfilt._streaming_lowrank(
+            x, method="soft_impute", window=30, lag=0, hankel_depth=1, max_iterations=10, tolerance=1e-3,
+            accelerated=True,
+        )
+
+
 def test_rpca_removes_sparse_outliers() -> None:
     truth = low_rank(300, 60, seed=9)
     x = truth.copy()

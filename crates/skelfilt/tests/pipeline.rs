@@ -519,6 +519,10 @@ fn low_rank_stages_fill_and_flag() {
             "svt",
             "keep_observed = true\ntau_relative = 1\ntolerance = 1e-2\n",
         ),
+        (
+            "svt",
+            "keep_observed = true\ntau_relative = 1\ntolerance = 1e-2\naccelerated = true\n",
+        ),
         ("soft_impute", "keep_observed = true\ntolerance = 1e-6\n"),
         (
             "truncated_svd",

@@ -201,5 +201,6 @@ def _streaming_lowrank(
     rho: Optional[float] = None,
     noise: Optional[float] = None,
     noise_gd: Optional[float] = None,
+    accelerated: bool = False,
     units: str = "m",
 ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.uint8], int]: ...

@@ -814,6 +814,7 @@ def svt_complete(
     keep_observed: bool = False,
     noise: Optional[float] = None,
     noise_gd: Optional[float] = None,
+    accelerated: bool = False,
     units: str = "m",
     return_flags: Literal[False] = False,
 ) -> Array: ...
@@ -832,6 +833,7 @@ def svt_complete(
     keep_observed: bool = False,
     noise: Optional[float] = None,
     noise_gd: Optional[float] = None,
+    accelerated: bool = False,
     units: str = "m",
     return_flags: Literal[True],
 ) -> Tuple[Array, Flags]: ...
@@ -850,6 +852,7 @@ def svt_complete(
     keep_observed: bool = False,
     noise: Optional[float] = None,
     noise_gd: Optional[float] = None,
+    accelerated: bool = False,
     units: str = "m",
     return_flags: bool,
 ) -> Result: ...
@@ -867,6 +870,7 @@ def svt_complete(
     keep_observed: bool = False,
     noise: Optional[float] = None,
     noise_gd: Optional[float] = None,
+    accelerated: bool = False,
     units: str = "m",
     return_flags: bool = False,
 ) -> Result:
@@ -880,7 +884,11 @@ def svt_complete(
     ``noise`` (metres, the per-entry standard deviation of the observed entries) or ``noise_gd`` (a multiple of
     the Gavish-Donoho noise estimate of each window) turn it into SVT for noisy data (the paper's eq. 3.13):
     ``||P_Omega(X - M)||_F <= noise * sqrt(|Omega|)`` instead of exact completion, so observed entries are
-    denoised instead of reproduced."""
+    denoised instead of reproduced.
+
+    ``accelerated=True`` runs the Nesterov-accelerated dual ascent with restart (step 1 by default): the same
+    completion in fewer iterations (about half per streaming push, a third or less offline); exact completion
+    only, the noisy form runs the plain iteration."""
     return _windowed(
         x,
         "svt",
@@ -897,6 +905,7 @@ def svt_complete(
         keep_observed=keep_observed,
         noise=_opt_float(noise),
         noise_gd=_opt_float(noise_gd),
+        accelerated=bool(accelerated),
     )
 
 

@@ -95,8 +95,11 @@ pub struct SvtConfig {
     /// Threshold as a multiple of the window's Gavish-Donoho noise edge (instead of `tau`; see
     /// `skelfilt_lowrank::gavish_donoho_soft_threshold`): adapts to the noise level of each window.
     pub tau_gd: Option<f64>,
-    /// Step size; default `1.2 / observed fraction`.
+    /// Step size; default `1.2 / observed fraction` (`1` when `accelerated`).
     pub step: Option<f64>,
+    /// Nesterov-accelerated dual ascent with restart (default `false`): the same completion in fewer
+    /// iterations, exact completion only (see [`skelfilt_lowrank::SvtParams::accelerated`]).
+    pub accelerated: bool,
     /// Iteration cap (2000).
     pub max_iterations: usize,
     /// Relative residual on the observed entries at which it stops (1e-4).
@@ -124,6 +127,7 @@ impl Default for SvtConfig {
             tau_relative: None,
             tau_gd: None,
             step: None,
+            accelerated: d.accelerated,
             max_iterations: d.stopping.max_iterations,
             tolerance: d.stopping.tolerance,
             keep_observed: d.keep_observed,
@@ -470,6 +474,7 @@ fn svt_params(c: &SvtConfig, ctx: &BuildContext<'_>) -> Result<SvtParams, ParamE
             }
         },
         step: c.step,
+        accelerated: c.accelerated,
         stopping: Stopping::new(c.max_iterations, c.tolerance),
         keep_observed: c.keep_observed,
         ..SvtParams::default()
