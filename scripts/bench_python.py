@@ -309,6 +309,16 @@ def main() -> None:
             max(1, args.repeat // 2),
         ),
     )
+    add(
+        f"SVT completion, 20 % missing, {short.shape[0]} x {channels}, skelfilt accelerated",
+        "numpy SVT (same tau, kick, tol; its step)",
+        *pair(
+            lambda: numpy_svt(svt_holes, 2000, 1e-3),
+            lambda: skelfilt.svt_complete(svt_holes, tolerance=1e-3, accelerated=True),
+            1,
+            max(1, args.repeat // 2),
+        ),
+    )
     corrupted = short.copy()
     spikes = rng.random(corrupted.shape) < 0.05
     corrupted[spikes] += rng.choice([-1.0, 1.0], spikes.sum()) * rng.uniform(0.05, 0.1, spikes.sum())
@@ -388,7 +398,10 @@ def main() -> None:
         "- SVT and robust PCA rows: the first 400 frames. SVT: 20 % of the entries removed, skelfilt's defaults "
         "(tau = the Frobenius norm of the observed entries, step 1.2 m n / |Omega|, the kicking start) with the "
         "tolerance 1e-3 on ||P_Omega(X - M)||_F / ||P_Omega(M)||_F (at 1e-4 neither converges within 2000 "
-        "iterations on data in metres); numpy's is timed once (tens of seconds). Robust PCA: 5 % of the entries "
+        "iterations on data in metres); numpy's is timed once (tens of seconds). The accelerated row runs skelfilt's "
+        "Nesterov-accelerated iteration (`accelerated=True`, step 1, restart) against the same plain numpy SVT: both "
+        "stop at the same tolerance on the same problem, so the completions agree only to what that tolerance "
+        "allows (the difference column), not to rounding. Robust PCA: 5 % of the entries "
         "moved by +-U(5, 10) cm; the inexact ALM of Lin, Chen & Ma (2010, Algorithm 5) with lambda = "
         "1 / sqrt(max(m, n)), mu_0 = 1.25 / ||D||_2, rho = 1.5, tolerance 1e-7; the low-rank part is compared.",
         "- Online Butterworth rows: every call filters one `(31, 3)` frame (93 channels, order 2, carried state, "
