@@ -397,8 +397,9 @@ def main() -> None:
         "unchanged.",
         "- SVT and robust PCA rows: the first 400 frames. SVT: 20 % of the entries removed, skelfilt's defaults "
         "(tau = the Frobenius norm of the observed entries, step 1.2 m n / |Omega|, the kicking start) with the "
-        "tolerance 1e-3 on ||P_Omega(X - M)||_F / ||P_Omega(M)||_F (at 1e-4 neither converges within 2000 "
-        "iterations on data in metres); numpy's is timed once (tens of seconds). The accelerated row runs skelfilt's "
+        "tolerance 1e-3 on ||P_Omega(X - M)||_F / ||P_Omega(M)||_F (at 1e-4 the plain iteration, numpy's and "
+        "skelfilt's, does not converge within 2000 iterations on data in metres); numpy's is timed once (tens of "
+        "seconds). The accelerated row runs skelfilt's "
         "Nesterov-accelerated iteration (`accelerated=True`, step 1, restart) against the same plain numpy SVT: both "
         "stop at the same tolerance on the same problem, so the completions agree only to what that tolerance "
         "allows (the difference column), not to rounding. Robust PCA: 5 % of the entries "
