@@ -30,8 +30,9 @@ pub struct SvtParams {
     /// Nesterov-accelerated dual ascent with adaptive restart instead of the paper's plain one (default
     /// `false`). SVT is gradient ascent on the dual of `min tau ||X||_* + ||X||_F^2 / 2` subject to the
     /// constraint, whose gradient `P_Omega(M - D_tau(Y))` is 1-Lipschitz; the accelerated iteration has the
-    /// same fixed point (and stopping rule) and reaches it in fewer iterations (measured on skeleton windows:
-    /// about half as many per streaming push, a third offline):
+    /// same fixed point (and stopping rule) and reaches it in fewer iterations (measured: about half as many
+    /// per streaming push at `W = 20`, a third to a twentieth offline, fewer the tighter the tolerance; see
+    /// docs/lowrank.md):
     ///
     /// ```text
     /// Z^k     = W^{k-1} + delta P_Omega(M - X^k),  X^k = D_tau(W^{k-1})
