@@ -8,30 +8,36 @@
 //!
 //! The client publishes `RawFrame`s (33 points) at 1 kHz per stream and times each frame from just before
 //! its send to the arrival of the refined frame with the same stream id and sequence number. It sleeps on
-//! the refined event service between ticks ([`EventWaiter`]), and every server notifies it after each
-//! burst. Four servers, each in both stream counts:
+//! the refined event service between ticks ([`EventWaiter`]; in the spin cases it polls in a busy loop),
+//! and every server notifies it after each burst. Four servers, each in both stream counts:
 //!
-//! * `iceoryx2 echo, poll`: a thread with its own node copying each frame into a `RefinedFrame`, sleeping
-//!   `node.wait(50 us)` between polls (the daemon's loop before it became event-driven);
+//! * `iceoryx2 echo, poll`: a process of its own (this program run as `bench_latency --echo MODE PREFIX`,
+//!   so that, like the daemon, it is across a process boundary from the client) copying each frame into a
+//!   `RefinedFrame`, sleeping `node.wait(50 us)` between polls (the daemon's loop before it became
+//!   event-driven);
 //! * `skelfilt serve, poll`: the daemon with `fallback_cycle_us = 50`, the client not notifying, so the
 //!   daemon polls every 50 us as it did before;
 //! * `iceoryx2 echo, event`: the echo sleeping on the raw event service, the client notifying after each
 //!   tick's sends: the raw iceoryx2 event-driven ping-pong;
-//! * `skelfilt serve, event`: the daemon as shipped (defaults), the client notifying.
+//! * `skelfilt serve, event`: the daemon as shipped (defaults), the client notifying;
+//! * `iceoryx2 echo, spin`: the echo polling in a busy loop, never sleeping, and the client busy polling
+//!   for the answers too (as iceoryx2's own ping-pong benchmark does): no wake-up on either side;
+//! * `skelfilt serve, spin`: the daemon with `spin_us = 10000` (busy polling while frames flow), the client
+//!   notifying and busy polling.
 //!
-//! The daemon runs the `kalman` preset (`rate_hz = 1000`). Each case's time is split into rounds, the
+//! The daemon runs the `kalman` preset (`rate_hz = 1000`; another with `BENCH_PRESET=name`). Each case's time is split into rounds, the
 //! cases alternating round by round, so slow drifts of a shared machine hit every case alike; the
 //! histograms of a case's rounds are merged. Prints p50, p99, p99.9 and max in microseconds and what the
 //! daemon adds over the echo of the same mode (differences of the percentiles, same run).
 
+use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use skelfilt_daemon::serve::{
     DaemonConfig, EventWaiter, create_node, open_event_service, open_raw_service, open_refined_service,
+    termination_requested,
 };
 use skelfilt_daemon::stats::read_stats;
 use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
@@ -69,6 +75,8 @@ enum Mode {
     Poll,
     /// The server sleeps on the raw event service; the client notifies.
     Event,
+    /// The server polls in a busy loop; the client notifies.
+    Spin,
 }
 
 impl Mode {
@@ -76,12 +84,14 @@ impl Mode {
         match self {
             Self::Poll => "poll",
             Self::Event => "event",
+            Self::Spin => "spin",
         }
     }
 }
 
-/// The baseline: echo raw frames as refined frames, waking like the daemon in `mode`.
-fn echo(config: &DaemonConfig, mode: Mode, stop: &AtomicBool) {
+/// The baseline: echo raw frames as refined frames, waking like the daemon in `mode`, until SIGTERM. Prints
+/// `ready` once its ports exist.
+fn echo(config: &DaemonConfig, mode: Mode) {
     let node = create_node("bench-echo").expect("node");
     let raw = open_raw_service(&node, config).expect("raw");
     let refined = open_refined_service(&node, config).expect("refined");
@@ -98,7 +108,8 @@ fn echo(config: &DaemonConfig, mode: Mode, stop: &AtomicBool) {
         .create()
         .expect("notifier");
     let mut out = RefinedFrame::default();
-    while !stop.load(Ordering::Relaxed) {
+    println!("ready");
+    while !termination_requested(&node) {
         match mode {
             Mode::Poll => {
                 if node.wait(Duration::from_micros(50)).is_err() {
@@ -108,6 +119,7 @@ fn echo(config: &DaemonConfig, mode: Mode, stop: &AtomicBool) {
             Mode::Event => {
                 waiter.wait(Duration::from_millis(10)).expect("wait");
             }
+            Mode::Spin => core::hint::spin_loop(),
         }
         let mut n = 0;
         while let Ok(Some(s)) = sub.receive() {
@@ -124,6 +136,9 @@ fn echo(config: &DaemonConfig, mode: Mode, stop: &AtomicBool) {
         }
         if n > 0 {
             let _ = notifier.notify();
+            if mode == Mode::Spin {
+                waiter.wait(Duration::ZERO).expect("drain the raw listener");
+            }
         }
     }
 }
@@ -184,7 +199,11 @@ fn measure(
             if now >= tick {
                 break;
             }
-            waiter.wait(tick - now).expect("wait");
+            if mode == Mode::Spin {
+                core::hint::spin_loop();
+            } else {
+                waiter.wait(tick - now).expect("wait");
+            }
         }
         let t_ns = i64::try_from(k).expect("small") * 1_000_000;
         pending.clear();
@@ -193,7 +212,7 @@ fn measure(
             sent_at[slot(f.stream_id, k)] = Some(Instant::now());
             publisher.send_copy(*f).expect("send");
         }
-        if mode == Mode::Event {
+        if mode != Mode::Poll {
             notifier.notify().expect("notify");
         }
         if k >= WARMUP_TICKS {
@@ -231,6 +250,11 @@ struct Case {
     processing: Processing,
 }
 
+/// The daemon's pipeline preset: `BENCH_PRESET`, default `kalman`.
+fn preset() -> String {
+    std::env::var("BENCH_PRESET").unwrap_or_else(|_| "kalman".into())
+}
+
 fn write_config(mode: Mode) -> std::path::PathBuf {
     let path = std::env::temp_dir().join(format!(
         "skelfilt_bench_{}_{}.toml",
@@ -240,10 +264,11 @@ fn write_config(mode: Mode) -> std::path::PathBuf {
     let cycle = match mode {
         Mode::Poll => "fallback_cycle_us = 50\n",
         Mode::Event => "",
+        Mode::Spin => "spin_us = 10000\n",
     };
     std::fs::write(
         &path,
-        format!("[serve]\npreset = \"kalman\"\nrate_hz = 1000.0\n{cycle}"),
+        format!("[serve]\npreset = \"{}\"\nrate_hz = 1000.0\n{cycle}", preset()),
     )
     .expect("write bench config");
     path
@@ -281,15 +306,21 @@ fn run_case(bin: &std::path::Path, case: &mut Case, streams: u32, seconds: f64, 
         };
     } else {
         let config = DaemonConfig::default().with_prefix(&prefix);
-        let stop = Arc::new(AtomicBool::new(false));
-        let echo_thread = {
-            let (c, s, m) = (config.clone(), Arc::clone(&stop), case.mode);
-            std::thread::spawn(move || echo(&c, m, &s))
-        };
-        std::thread::sleep(Duration::from_millis(100));
+        let mut child = Command::new(std::env::current_exe().expect("exe"))
+            .args(["--echo", case.mode.name(), &prefix])
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("spawn the echo process");
+        let mut ready = String::new();
+        BufReader::new(child.stdout.take().expect("echo stdout"))
+            .read_line(&mut ready)
+            .expect("echo ready");
+        assert_eq!(ready.trim(), "ready", "echo process failed to start");
         let (a, s) = measure(&config, case.mode, streams, seconds, &mut case.hist);
-        stop.store(true, Ordering::Relaxed);
-        echo_thread.join().expect("echo thread");
+        let _ = Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status();
+        let _ = child.wait();
         case.answered += a;
         case.sent += s;
     }
@@ -311,7 +342,19 @@ fn loadavg() -> String {
     reason = "one linear script: run the cases, print three tables"
 )]
 fn main() {
-    let mut args = std::env::args().skip(1);
+    let mut args = std::env::args().skip(1).peekable();
+    if args.peek().map(String::as_str) == Some("--echo") {
+        let mode = match args.nth(1).as_deref() {
+            Some("poll") => Mode::Poll,
+            Some("event") => Mode::Event,
+            Some("spin") => Mode::Spin,
+            other => panic!("--echo poll|event|spin PREFIX, not {other:?}"),
+        };
+        let prefix = args.next().expect("--echo MODE PREFIX");
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+        echo(&DaemonConfig::default().with_prefix(&prefix), mode);
+        return;
+    }
     let seconds: f64 = args.next().map_or(10.0, |s| s.parse().expect("seconds per case"));
     let rounds: u32 = args.next().map_or(5, |s| s.parse().expect("rounds"));
     let exe = std::env::current_exe().expect("exe");
@@ -327,8 +370,9 @@ fn main() {
     );
     let cpus = std::thread::available_parallelism().map_or(0, std::num::NonZero::get);
     println!(
-        "1 kHz per stream, {seconds} s per case in {rounds} rounds, 33 points per frame, kalman preset; \
+        "1 kHz per stream, {seconds} s per case in {rounds} rounds, 33 points per frame, {} preset; \
          {cpus} CPUs, load average at start {}",
+        preset(),
         loadavg()
     );
     let per_round = seconds / f64::from(rounds);
@@ -353,6 +397,8 @@ fn main() {
             template("skelfilt serve, poll", true, Mode::Poll),
             template("iceoryx2 echo, event", false, Mode::Event),
             template("skelfilt serve, event", true, Mode::Event),
+            template("iceoryx2 echo, spin", false, Mode::Spin),
+            template("skelfilt serve, spin", true, Mode::Spin),
         ];
         for round in 0..rounds {
             for (i, case) in cases.iter_mut().enumerate() {

@@ -306,8 +306,7 @@ pub fn record(config: &DaemonConfig, options: &RecordOptions) -> Result<RecordSu
             },
             None => cycle,
         };
-        // `node.wait(0)` only checks for SIGINT/SIGTERM (iceoryx2's signal handler).
-        if node.wait(Duration::ZERO).is_err() {
+        if crate::serve::termination_requested(&node) {
             break;
         }
         // Frames that arrive after the drains above leave their notification pending: no wake-up is lost.

@@ -161,3 +161,93 @@ fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
     );
     assert_eq!(summary.wakeups_timeout, 0);
 }
+
+#[test]
+fn within_spin_us_of_a_frame_a_turn_polls_again_without_sleeping_or_allocating() {
+    // A 1 s fallback cycle: a turn that slept without a notification would count a timeout (and take 1 s).
+    let text = "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000000\n\
+                spin_us = 1000000\n";
+    let config = DaemonConfig::parse(text, std::path::Path::new("test"))
+        .expect("config")
+        .with_prefix(&format!("skelfilt_spin_{}/", std::process::id()));
+    assert_eq!(config.serve.spin_us, 1_000_000);
+    let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
+    let node = create_node("skelfilt-spin-client").expect("node");
+    let publisher = open_raw_service(&node, &config)
+        .expect("raw")
+        .publisher_builder()
+        .create()
+        .expect("publisher");
+    let notifier = open_event_service(&node, &config, &config.services.input)
+        .expect("raw event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
+
+    // Before any frame the daemon sleeps as usual: woken by the notification of the first frames.
+    for s in 0..4 {
+        publisher.send_copy(frame(s, 0)).expect("send");
+    }
+    notifier.notify().expect("notify");
+    assert!(matches!(server.run_once(), Step::Running(4)));
+    let first = server.summary();
+    assert_eq!(
+        (first.spin_turns, first.wakeups_timeout),
+        (1, 0),
+        "the turn that received spun"
+    );
+
+    let mut spin_allocations = 0;
+    let mut received = 0;
+    for k in 1..=200 {
+        if k % 10 == 0 {
+            for s in 0..4 {
+                publisher.send_copy(frame(s, k / 10)).expect("send");
+            }
+            notifier.notify().expect("notify");
+        }
+        let before = allocations();
+        let Step::Running(n) = server.run_once() else {
+            panic!("no signal was sent");
+        };
+        spin_allocations += allocations() - before;
+        received += n;
+    }
+    let refined = server.summary().frames_out - first.frames_out;
+    let summary = server.summary();
+    assert_eq!(received, 80, "every frame sent while spinning was received");
+    assert_eq!(
+        summary.spin_turns - first.spin_turns,
+        200,
+        "every turn within 1 s of a frame polled again at once"
+    );
+    assert_eq!(
+        (summary.wakeups_timeout, summary.wakeups_notified),
+        (0, first.wakeups_notified),
+        "no turn slept"
+    );
+    assert_eq!(
+        spin_allocations, refined,
+        "spinning turns allocate nothing beyond iceoryx2's one Rc per refined frame"
+    );
+
+    let mut lazy = Server::new(
+        &DaemonConfig::parse(
+            "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000\n",
+            std::path::Path::new("test"),
+        )
+        .expect("config")
+        .with_prefix(&format!("skelfilt_nospin_{}/", std::process::id())),
+        pipeline_factory(&config).expect("factory"),
+    )
+    .expect("server");
+    for _ in 0..3 {
+        assert!(matches!(lazy.run_once(), Step::Running(0)));
+    }
+    let idle = lazy.summary();
+    assert_eq!(
+        (idle.spin_turns, idle.wakeups_timeout),
+        (0, 3),
+        "without spin_us each idle turn sleeps its cycle"
+    );
+}

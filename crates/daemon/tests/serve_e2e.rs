@@ -299,6 +299,43 @@ fn refined_frames_equal_offline_refinement_bit_for_bit() {
 }
 
 #[test]
+fn a_busy_polling_daemon_refines_the_same_frames_and_stops_on_sigterm_while_spinning() {
+    let p = prefix("spin");
+    // Busy polling for 1 s (the most allowed) after each frame.
+    let daemon = Daemon::spawn(
+        &p,
+        Some("[serve]\nspin_us = 1000000\nfallback_cycle_us = 1000000\n"),
+    );
+    assert_eq!(daemon.config.serve.spin_us, 1_000_000);
+    let client = Client::new(&daemon.config);
+    let sub = client.subscriber(256);
+    let publisher = client.publisher();
+    // No notifier: a spinning daemon finds the frames by polling, long before its 1 s fallback cycle.
+    let a: Vec<_> = (0..120).map(|k| frame(7, 17, k)).collect();
+    let b: Vec<_> = (0..120).map(|k| frame(8, 33, k)).collect();
+    let mut got = Vec::new();
+    for (k, (fa, fb)) in a.iter().zip(&b).enumerate() {
+        publisher.send_copy(*fa).expect("send");
+        publisher.send_copy(*fb).expect("send");
+        if k % 40 == 39 {
+            got.extend(client.collect(&sub, 80));
+        }
+    }
+    assert_matches_offline(&daemon.config, &a, &by_stream(&got, 7));
+    assert_matches_offline(&daemon.config, &b, &by_stream(&got, 8));
+    let s = daemon.stats_after(240);
+    assert_eq!((s.frames_in, s.frames_out, s.seq_gaps), (240, 240, 0));
+    // One more frame, taken within a few milliseconds: the SIGTERM then arrives while the loop spins.
+    publisher.send_copy(frame(7, 17, 120)).expect("send");
+    assert_eq!(client.collect(&sub, 1).len(), 1);
+    let status = daemon.terminate();
+    assert!(
+        status.success(),
+        "SIGTERM ends a spinning loop cleanly: {status:?}"
+    );
+}
+
+#[test]
 fn sixteen_streams_at_once() {
     let p = prefix("sixteen");
     let daemon = Daemon::spawn(&p, None);

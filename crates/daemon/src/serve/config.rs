@@ -58,6 +58,12 @@ pub struct ServeSettings {
     /// after this cycle, so frames of publishers that do not notify are served within one cycle.
     /// Default 1000.
     pub fallback_cycle_us: u64,
+    /// Busy polling, in microseconds: for this long after the last received frame the daemon does not
+    /// sleep but polls its input again at once, spinning on its core; then it sleeps on the input event
+    /// service as usual. Default 0: never spins. Set it above the frame period (for example 2000 at
+    /// 1 kHz) to keep the daemon awake while frames flow: no wake-up on the latency path and caches kept
+    /// warm, for 100 % of one core while streams run (an idle daemon still sleeps). At most 1 s.
+    pub spin_us: u64,
     /// Longest wait of `skelfilt record` for a notification, in microseconds: it wakes on the event services
     /// named like `services.input` and `services.output` as soon as a publisher or the daemon notifies, and
     /// at the latest after this cycle, so frames of publishers that do not notify are recorded too (they
@@ -102,6 +108,7 @@ impl Default for ServeSettings {
             stream_timeout_ms: 2000,
             coordinate_bound: 1.0e6,
             fallback_cycle_us: 1000,
+            spin_us: 0,
             poll_interval_us: 50,
             stats_interval_ms: 500,
             input_buffer: 1024,
@@ -202,6 +209,9 @@ impl DaemonConfig {
         }
         if !(1..=1_000_000).contains(&s.fallback_cycle_us) {
             return bad("serve.fallback_cycle_us", "must lie in 1..=1000000 (1 us to 1 s)");
+        }
+        if s.spin_us > 1_000_000 {
+            return bad("serve.spin_us", "must lie in 0..=1000000 (at most 1 s)");
         }
         if s.stats_interval_ms == 0 {
             return bad("serve.stats_interval_ms", "must be >= 1");

@@ -14,8 +14,8 @@
 //!   (visible to it as gaps in [`RefinedFrame::daemon_seq`]) and never slows the daemon.
 //! * Resources left by a crashed peer (or a daemon killed with `kill -9`) are removed at start
 //!   ([`Node::try_cleanup_dead_nodes`]).
-//! * SIGINT and SIGTERM end the loop (`node.wait(0)`, checked every turn, returns an error; a signal also
-//!   cuts the event wait short) and the daemon exits cleanly after a last stats report.
+//! * SIGINT and SIGTERM end the loop ([`termination_requested`], checked every turn; a signal also cuts
+//!   the event wait short) and the daemon exits cleanly after a last stats report.
 //!
 //! [`FrameRefiner`]: crate::streams::FrameRefiner
 
@@ -31,6 +31,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory;
+use iceoryx2_bb_posix::signal::SignalHandler;
 
 pub use config::{DaemonConfig, ServeSettings, Services};
 pub use event::EventWaiter;
@@ -176,6 +177,17 @@ pub fn open_event_service(
         .map_err(|e| ipc_err(format!("open event service `{name}`"), &e))
 }
 
+/// `true` once SIGINT or SIGTERM has arrived, for a node that handles termination requests (the default):
+/// what `node.wait(Duration::ZERO)` reports, without its `nanosleep`.
+///
+/// A zero `nanosleep` is not free on Linux: the kernel rounds the wake-up up by the thread's timer slack
+/// (50 us by default), so each call put the loop to sleep for 55 us (measured on the development
+/// machine), once per turn. The signal handler's flag is read (and cleared) instead.
+pub fn termination_requested(node: &Node<ipc::Service>) -> bool {
+    node.signal_handling_mode() == SignalHandlingMode::HandleTerminationRequests
+        && SignalHandler::termination_requested()
+}
+
 /// Creates an IPC node named `name` after removing the resources of dead nodes (crashed peers, `kill -9`).
 ///
 /// # Errors
@@ -250,6 +262,8 @@ pub struct ServeSummary {
     pub wakeups_notified: u64,
     /// Wake-ups at the end of a fallback cycle without a notification.
     pub wakeups_timeout: u64,
+    /// Turns that polled again at once instead of sleeping, within `serve.spin_us` of the last frame.
+    pub spin_turns: u64,
 }
 
 /// What one [`Server::run_once`] call did.
@@ -317,6 +331,9 @@ pub struct Server<F: RefinerFactory> {
     next_stats: Instant,
     next_expire: Instant,
     fallback_cycle: Duration,
+    spin: Duration,
+    last_input: Option<Instant>,
+    spin_turns: u64,
     wakeups_notified: u64,
     wakeups_timeout: u64,
     wait_errors: u64,
@@ -383,6 +400,9 @@ impl<F: RefinerFactory> Server<F> {
             next_stats: started,
             next_expire: started + expire_every,
             fallback_cycle: Duration::from_micros(config.serve.fallback_cycle_us.max(1)),
+            spin: Duration::from_micros(config.serve.spin_us),
+            last_input: None,
+            spin_turns: 0,
             wakeups_notified: 0,
             wakeups_timeout: 0,
             wait_errors: 0,
@@ -397,9 +417,15 @@ impl<F: RefinerFactory> Server<F> {
     /// One turn of the loop: receive and refine every pending frame, publish the refined frames and notify
     /// the output event service, expire silent streams and publish stats when due, then sleep until an
     /// input notification, the next timer or the end of the fallback cycle, whichever comes first.
+    ///
+    /// Within `serve.spin_us` of the last received frame the turn does not sleep: it returns at once, so
+    /// the next turn polls the input again (busy polling; see [`ServeSettings::spin_us`]).
     pub fn run_once(&mut self) -> Step {
         let received = self.drain();
         let now = Instant::now();
+        if received > 0 {
+            self.last_input = Some(now);
+        }
         if now >= self.next_expire {
             let dropped = self.table.expire(now);
             if dropped > 0 {
@@ -411,9 +437,23 @@ impl<F: RefinerFactory> Server<F> {
             self.publish_stats();
             self.next_stats = now + self.stats_every;
         }
-        // `node.wait(0)` only checks for SIGINT/SIGTERM (iceoryx2's signal handler).
-        if self.node.wait(Duration::ZERO).is_err() {
+        if termination_requested(&self.node) {
             return Step::Stop;
+        }
+        if self
+            .last_input
+            .is_some_and(|t| now.saturating_duration_since(t) < self.spin)
+        {
+            if received > 0 {
+                // Consume the notifications of the frames just drained (no sleep: a zero timeout only
+                // looks), so a notifying publisher does not leave them to pile up while the loop spins.
+                if let Err(e) = self.waiter.wait(Duration::ZERO) {
+                    self.count_wait_error(&e);
+                }
+            }
+            self.spin_turns += 1;
+            core::hint::spin_loop();
+            return Step::Running(received);
         }
         // Frames that arrived after the drain above left their notification pending in the listener, so
         // the wait below returns at once for them: no wake-up is lost.
@@ -426,19 +466,24 @@ impl<F: RefinerFactory> Server<F> {
             Ok(_) => self.wakeups_notified += 1,
             Err(e) => {
                 // A failing wait (not a signal: that returns 0) falls back to sleeping one cycle.
-                self.wait_errors += 1;
-                if self.wait_errors.is_power_of_two() {
-                    log::warn!(
-                        "waiting on the input event failed ({} times): {e}",
-                        self.wait_errors
-                    );
-                }
+                self.count_wait_error(&e);
                 if self.node.wait(self.fallback_cycle).is_err() {
                     return Step::Stop;
                 }
             }
         }
         Step::Running(received)
+    }
+
+    /// Counts a failed wait on the input event and logs it at the powers of two.
+    fn count_wait_error(&mut self, e: &ServeError) {
+        self.wait_errors += 1;
+        if self.wait_errors.is_power_of_two() {
+            log::warn!(
+                "waiting on the input event failed ({} times): {e}",
+                self.wait_errors
+            );
+        }
     }
 
     /// Runs [`Server::run_once`] until SIGINT or SIGTERM, then publishes a last stats report.
@@ -448,14 +493,15 @@ impl<F: RefinerFactory> Server<F> {
         let summary = self.summary();
         log::info!(
             "stopping: {} frames in, {} out, {} rejected, latency p50 {} ns p99 {} ns; woken {} times by \
-             notifications, {} by the fallback cycle",
+             notifications, {} by the fallback cycle; {} turns spun",
             summary.frames_in,
             summary.frames_out,
             summary.rejected,
             self.output.latency.quantile(0.5),
             self.output.latency.quantile(0.99),
             summary.wakeups_notified,
-            summary.wakeups_timeout
+            summary.wakeups_timeout,
+            summary.spin_turns
         );
         summary
     }
@@ -469,6 +515,7 @@ impl<F: RefinerFactory> Server<F> {
             rejected: totals.rejected.iter().sum::<u64>() + totals.rejected_stream_limit,
             wakeups_notified: self.wakeups_notified,
             wakeups_timeout: self.wakeups_timeout,
+            spin_turns: self.spin_turns,
         }
     }
 
