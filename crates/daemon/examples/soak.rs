@@ -9,7 +9,8 @@
 //! ```
 //!
 //! `SOAK_PRESET` picks the daemon's pipeline preset (default: the config default); `SOAK_DAEMON_CPU=N`
-//! starts the daemon under `taskset -c N` (one core). The client publishes every stream's frame of a tick,
+//! starts the daemon under `taskset -c N` (one core); `SOAK_SPIN_US=N` sets the daemon's `serve.spin_us`
+//! (busy polling for N us after each frame). The client publishes every stream's frame of a tick,
 //! notifies the daemon once (iceoryx2 event service) and sleeps on the refined event service until the
 //! next tick.
 //!
@@ -81,7 +82,11 @@ fn main() -> ExitCode {
         .join("skelfilt");
     let prefix = format!("soak_{}/", std::process::id());
     let output_buffer = (u64::from(streams) * hz / 4).clamp(256, 65_536);
-    let config_text = format!("[serve]\noutput_buffer = {output_buffer}\nmax_subscribers = 4\n");
+    let spin = std::env::var("SOAK_SPIN_US")
+        .ok()
+        .filter(|us| !us.is_empty())
+        .map_or_else(String::new, |us| format!("spin_us = {us}\n"));
+    let config_text = format!("[serve]\noutput_buffer = {output_buffer}\nmax_subscribers = 4\n{spin}");
     let config_path = std::env::temp_dir().join(format!("skelfilt_soak_{}.toml", std::process::id()));
     std::fs::write(&config_path, &config_text).expect("write the soak configuration");
     let config = DaemonConfig::parse(&config_text, &config_path)
