@@ -50,6 +50,8 @@ struct Tally {
     out_of_order: u64,
     /// Forward gaps: frames this client's subscriber buffer dropped.
     dropped: u64,
+    /// Frames before each stream's first refined frame.
+    head_missing: u64,
     last_seq: Vec<Option<u64>>,
 }
 
@@ -60,7 +62,7 @@ impl Tally {
         match *last {
             Some(l) if r.seq <= l => self.out_of_order += 1,
             Some(l) => self.dropped += r.seq - l - 1,
-            None => self.dropped += r.seq,
+            None => self.head_missing += r.seq,
         }
         *last = Some(r.seq);
     }
@@ -201,9 +203,14 @@ fn main() -> ExitCode {
         received,
         out_of_order,
         dropped,
+        head_missing,
         ..
     } = tally;
-    let client_dropped = dropped + tail_missing;
+    let client_dropped = dropped + tail_missing + head_missing;
+    println!(
+        "refined frames never seen: {head_missing} before each stream's first, {dropped} in gaps, {tail_missing} \
+         after each stream's last"
+    );
 
     let sent = ticks * u64::from(streams);
     let rejected: u64 = stats.rejected.iter().sum::<u64>() + stats.rejected_stream_limit;

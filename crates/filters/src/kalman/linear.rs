@@ -304,10 +304,16 @@ fn tracker_gain_sq(n: usize, x: f64) -> f64 {
 }
 
 /// The -3 dB frequency of the order-`n` steady-state tracker in units of its pole radius, by bisection.
+///
+/// Bisection to the end: once `lo` and `hi` are adjacent floats the midpoint rounds to one of them and no
+/// further step changes either (about 60 steps from `[0.5, 64]`), so the loop stops there.
 fn butterworth_tracker_kappa(n: usize) -> f64 {
     let (mut lo, mut hi) = (0.5, 64.0);
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
         if tracker_gain_sq(n, mid) > 0.5 {
             lo = mid;
         } else {

@@ -1617,13 +1617,25 @@ fn kalman_rigid_stage<const N: usize>(
 /// rigid-pair feedback stage around it.
 fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
     let kind = spec.config.kind();
+    // Points without an override share the stage's config: their filter is built once and copied (building
+    // one solves for the process noise and the gate thresholds, about 6 us per point).
+    let mut stage_filter: Option<Kalman<N>> = None;
     let filters = (0..ctx.names.len())
         .map(|j| {
             let (cfg, point) = ctx.point_config(spec, j);
+            if point.is_none()
+                && let Some(filter) = stage_filter
+            {
+                return Ok(filter);
+            }
             let c = kalman_cfg(cfg);
-            kalman_params::<N>(&c.filter, c.pass_through, ctx)
+            let filter = kalman_params::<N>(&c.filter, c.pass_through, ctx)
                 .map(Kalman::new)
-                .map_err(|e| ctx.param_error(kind, point, e))
+                .map_err(|e| ctx.param_error(kind, point, e))?;
+            if point.is_none() {
+                stage_filter = Some(filter);
+            }
+            Ok(filter)
         })
         .collect::<Result<_, _>>()?;
     let kalman = KalmanStage { filters };
