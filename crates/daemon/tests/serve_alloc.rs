@@ -7,6 +7,9 @@
 //! sent. The test pins that down: allocations during the daemon's turns equal the refined frames it
 //! published, and the bytes live afterwards equal the bytes live before (no growth).
 
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
 use skelfilt_testkit::{allocations, live_bytes};
 use std::time::Instant;
 
@@ -35,6 +38,29 @@ fn frame(stream: u32, k: u64) -> RawFrame {
         f.confidence[j] = 0.8;
     }
     f
+}
+
+/// A client node named `name` with a raw-frame publisher and a notifier of the raw event service.
+fn raw_client(
+    config: &DaemonConfig,
+    name: &str,
+) -> (
+    Node<ipc::Service>,
+    Publisher<ipc::Service, RawFrame, ()>,
+    Notifier<ipc::Service>,
+) {
+    let node = create_node(name).expect("node");
+    let publisher = open_raw_service(&node, config)
+        .expect("raw")
+        .publisher_builder()
+        .create()
+        .expect("publisher");
+    let notifier = open_event_service(&node, config, &config.services.input)
+        .expect("raw event")
+        .notifier_builder()
+        .create()
+        .expect("notifier");
+    (node, publisher, notifier)
 }
 
 #[test]
@@ -76,17 +102,7 @@ fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
         .with_prefix(&format!("skelfilt_alloc_{}/", std::process::id()));
     let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
 
-    let node = create_node("skelfilt-alloc-client").expect("node");
-    let publisher = open_raw_service(&node, &config)
-        .expect("raw")
-        .publisher_builder()
-        .create()
-        .expect("publisher");
-    let notifier = open_event_service(&node, &config, &config.services.input)
-        .expect("raw event")
-        .notifier_builder()
-        .create()
-        .expect("notifier");
+    let (node, publisher, notifier) = raw_client(&config, "skelfilt-alloc-client");
     let subscriber = open_refined_service(&node, &config)
         .expect("refined")
         .subscriber_builder()
@@ -172,17 +188,7 @@ fn within_spin_us_of_a_frame_a_turn_polls_again_without_sleeping_or_allocating()
         .with_prefix(&format!("skelfilt_spin_{}/", std::process::id()));
     assert_eq!(config.serve.spin_us, 1_000_000);
     let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
-    let node = create_node("skelfilt-spin-client").expect("node");
-    let publisher = open_raw_service(&node, &config)
-        .expect("raw")
-        .publisher_builder()
-        .create()
-        .expect("publisher");
-    let notifier = open_event_service(&node, &config, &config.services.input)
-        .expect("raw event")
-        .notifier_builder()
-        .create()
-        .expect("notifier");
+    let (_node, publisher, notifier) = raw_client(&config, "skelfilt-spin-client");
 
     // Before any frame the daemon sleeps as usual: woken by the notification of the first frames.
     for s in 0..4 {
