@@ -9,7 +9,8 @@
 //! The client publishes `RawFrame`s (33 points) at 1 kHz per stream and times each frame from just before
 //! its send to the arrival of the refined frame with the same stream id and sequence number. It sleeps on
 //! the refined event service between ticks ([`EventWaiter`]; in the spin cases it polls in a busy loop),
-//! and every server notifies it after each burst. Four servers, each in both stream counts:
+//! and every server notifies it after each burst. Six cases (two servers in three modes), each in both
+//! stream counts:
 //!
 //! * `iceoryx2 echo, poll`: a process of its own (this program run as `bench_latency --echo MODE PREFIX`,
 //!   so that, like the daemon, it is across a process boundary from the client) copying each frame into a
@@ -25,8 +26,8 @@
 //! * `skelfilt serve, spin`: the daemon with `spin_us = 10000` (busy polling while frames flow), the client
 //!   notifying and busy polling.
 //!
-//! The daemon runs the `kalman` preset (`rate_hz = 1000`; another with `BENCH_PRESET=name`). Each case's time is split into rounds, the
-//! cases alternating round by round, so slow drifts of a shared machine hit every case alike; the
+//! The daemon runs the `kalman` preset (`rate_hz = 1000`; another with `BENCH_PRESET=name`). Each case's
+//! time is split into rounds, the cases alternating round by round, so slow drifts of a shared machine hit every case alike; the
 //! histograms of a case's rounds are merged. Prints p50, p99, p99.9 and max in microseconds and what the
 //! daemon adds over the echo of the same mode (differences of the percentiles, same run).
 

@@ -17,7 +17,7 @@ use skelfilt_daemon::serve::{
     DaemonConfig, Server, Step, create_node, open_event_service, open_raw_service, open_refined_service,
     pipeline_factory,
 };
-use skelfilt_daemon::streams::StreamTable;
+use skelfilt_daemon::streams::{PipelineFactory, StreamTable};
 use skelfilt_daemon::wire::{RawFrame, RefinedFrame};
 
 #[global_allocator]
@@ -38,6 +38,17 @@ fn frame(stream: u32, k: u64) -> RawFrame {
         f.confidence[j] = 0.8;
     }
     f
+}
+
+/// A daemon loop (`kalman` preset, no stats report during a test) with the `[serve]` keys `extra`, on
+/// services prefixed by `tag` and this process's id.
+fn serve_loop(extra: &str, tag: &str) -> (DaemonConfig, Server<PipelineFactory>) {
+    let text = format!("[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\n{extra}");
+    let config = DaemonConfig::parse(&text, std::path::Path::new("test"))
+        .expect("config")
+        .with_prefix(&format!("skelfilt_{tag}_{}/", std::process::id()));
+    let server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
+    (config, server)
 }
 
 /// A client node named `name` with a raw-frame publisher and a notifier of the raw event service.
@@ -96,11 +107,7 @@ fn processing_frames_of_known_streams_does_not_allocate() {
 
 #[test]
 fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
-    let text = "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000000\n";
-    let config = DaemonConfig::parse(text, std::path::Path::new("test"))
-        .expect("config")
-        .with_prefix(&format!("skelfilt_alloc_{}/", std::process::id()));
-    let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
+    let (config, mut server) = serve_loop("fallback_cycle_us = 1000000\n", "alloc");
 
     let (node, publisher, notifier) = raw_client(&config, "skelfilt-alloc-client");
     let subscriber = open_refined_service(&node, &config)
@@ -181,13 +188,8 @@ fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
 #[test]
 fn within_spin_us_of_a_frame_a_turn_polls_again_without_sleeping_or_allocating() {
     // A 1 s fallback cycle: a turn that slept without a notification would count a timeout (and take 1 s).
-    let text = "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000000\n\
-                spin_us = 1000000\n";
-    let config = DaemonConfig::parse(text, std::path::Path::new("test"))
-        .expect("config")
-        .with_prefix(&format!("skelfilt_spin_{}/", std::process::id()));
+    let (config, mut server) = serve_loop("fallback_cycle_us = 1000000\nspin_us = 1000000\n", "spin");
     assert_eq!(config.serve.spin_us, 1_000_000);
-    let mut server = Server::new(&config, pipeline_factory(&config).expect("factory")).expect("server");
     let (_node, publisher, notifier) = raw_client(&config, "skelfilt-spin-client");
 
     // Before any frame the daemon sleeps as usual: woken by the notification of the first frames.
@@ -237,16 +239,7 @@ fn within_spin_us_of_a_frame_a_turn_polls_again_without_sleeping_or_allocating()
         "spinning turns allocate nothing beyond iceoryx2's one Rc per refined frame"
     );
 
-    let mut lazy = Server::new(
-        &DaemonConfig::parse(
-            "[serve]\npreset = \"kalman\"\nstats_interval_ms = 3600000\nfallback_cycle_us = 1000\n",
-            std::path::Path::new("test"),
-        )
-        .expect("config")
-        .with_prefix(&format!("skelfilt_nospin_{}/", std::process::id())),
-        pipeline_factory(&config).expect("factory"),
-    )
-    .expect("server");
+    let (_, mut lazy) = serve_loop("fallback_cycle_us = 1000\n", "nospin");
     for _ in 0..3 {
         assert!(matches!(lazy.run_once(), Step::Running(0)));
     }

@@ -173,47 +173,56 @@ fn adaptive_noise_with_a_bandwidth_keeps_it_and_fixes_the_gate() {
 fn points_share_the_stage_filter_and_an_override_between_them_keeps_its_own() {
     use skelfilt::Units;
     use skelfilt::pipeline::StreamLayout;
-    // Three points with the same noisy input; the middle one overrides the measurement noise. The points
-    // without an override get copies of one filter built from the stage's config (built once per stage);
-    // each must run exactly like a filter built for it alone, and the override must not leak to the third.
-    let stage = "[[stage]]\nkind = \"kalman\"\nmeasurement_std = 0.01\nbandwidth_hz = 6\n";
-    let shared = Pipeline::from_toml(&format!("{stage}[stage.points.b]\nmeasurement_std = 0.2\n")).unwrap();
-    let alone = Pipeline::from_toml(stage).unwrap();
-    let alone_b =
-        Pipeline::from_toml("[[stage]]\nkind = \"kalman\"\nmeasurement_std = 0.2\nbandwidth_hz = 6\n")
-            .unwrap();
+    // Three points with the same input; the middle one overrides the measurement noise. The points without
+    // an override get copies of one filter built from the stage's config (built once per stage); each must
+    // run bit for bit like a filter built for it alone, and the override must not leak to the third.
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     let names = |n: &[&str]| n.iter().map(|&s| s.to_owned()).collect::<Vec<_>>();
-    let mut three = shared
-        .online(&StreamLayout::new(names(&["a", "b", "c"]), 100.0, Units::M))
+    for kind in ["kalman", "fixed_lag"] {
+        let stage =
+            |std: f64| format!("[[stage]]\nkind = \"{kind}\"\nmeasurement_std = {std}\nbandwidth_hz = 6\n");
+        let shared = Pipeline::from_toml(&format!(
+            "{}[stage.points.b]\nmeasurement_std = 0.2\n",
+            stage(0.01)
+        ))
         .unwrap();
-    let mut one = alone
-        .online(&StreamLayout::new(names(&["a"]), 100.0, Units::M))
-        .unwrap();
-    let mut one_b = alone_b
-        .online(&StreamLayout::new(names(&["b"]), 100.0, Units::M))
-        .unwrap();
-    let mut differs = 0;
-    for k in 0..300_i32 {
-        let t_ns = i64::from(k) * 10_000_000;
-        let phase = f64::from(k) * 0.05;
-        // Deterministic "noise": a fast oscillation on top of a slow one.
-        let p = [phase.sin() + 0.03 * (7.3 * phase).sin(), phase.cos(), 0.1 * phase];
-        let frame: Vec<f64> = p.iter().chain(&p).chain(&p).copied().collect();
-        let (out, _) = three.update(t_ns, &frame, None);
-        let out = out.to_vec();
-        let (a, _) = one.update(t_ns, &p, None);
-        assert_eq!(&out[0..3], a, "frame {k}: point a runs like a filter of its own");
-        assert_eq!(
-            &out[6..9],
-            a,
-            "frame {k}: point c has the stage's filter, not b's override"
+        let mut three = shared
+            .online(&StreamLayout::new(names(&["a", "b", "c"]), 100.0, Units::M))
+            .unwrap();
+        let mut one = Pipeline::from_toml(&stage(0.01))
+            .unwrap()
+            .online(&StreamLayout::new(names(&["a"]), 100.0, Units::M))
+            .unwrap();
+        let mut one_b = Pipeline::from_toml(&stage(0.2))
+            .unwrap()
+            .online(&StreamLayout::new(names(&["b"]), 100.0, Units::M))
+            .unwrap();
+        let mut differs = 0;
+        for k in 0..300_i32 {
+            let t_ns = i64::from(k) * 10_000_000;
+            let phase = f64::from(k) * 0.05;
+            // Deterministic "noise": a fast oscillation on top of a slow one.
+            let p = [phase.sin() + 0.03 * (7.3 * phase).sin(), phase.cos(), 0.1 * phase];
+            let frame: Vec<f64> = p.iter().chain(&p).chain(&p).copied().collect();
+            let out = bits(three.update(t_ns, &frame, None).0);
+            let a = bits(one.update(t_ns, &p, None).0);
+            assert_eq!(
+                out[0..3],
+                a,
+                "{kind}, frame {k}: point a runs like a filter of its own"
+            );
+            assert_eq!(
+                out[6..9],
+                a,
+                "{kind}, frame {k}: point c has the stage's filter, not b's override"
+            );
+            let b = bits(one_b.update(t_ns, &p, None).0);
+            assert_eq!(out[3..6], b, "{kind}, frame {k}: point b runs its override");
+            differs += usize::from(out[3..6] != out[0..3]);
+        }
+        assert!(
+            differs > 150,
+            "{kind}: the override changes point b's output ({differs} of 300 frames)"
         );
-        let (b, _) = one_b.update(t_ns, &p, None);
-        assert_eq!(&out[3..6], b, "frame {k}: point b runs its override");
-        differs += usize::from(out[3..6] != out[0..3]);
     }
-    assert!(
-        differs > 150,
-        "the override changes point b's output ({differs} of 300 frames)"
-    );
 }

@@ -994,18 +994,41 @@ fn scalar_stage<F: ScalarFilter + Send + 'static>(
     Ok(Built::Causal(Box::new(stage)))
 }
 
-/// A point stage: `make(config)` per point; its output lags by the stage's `lookahead_frames`.
-fn point_stage<F: skelfilt_filters::PointFilter + Send + 'static>(
+/// Point `j`'s `make(config)`, with the error naming the stage and the point. The points without a
+/// per-point override share the stage's config, so their value is made once and cloned: building a Kalman
+/// filter solves for its process noise and gate thresholds, about 6 us per point, which a new daemon stream
+/// pays before its first frame.
+fn shared_per_point<T: Clone>(
+    spec: &StageSpec,
+    ctx: &BuildContext<'_>,
+    make: impl Fn(&StageConfig) -> Result<T, ParamError>,
+) -> impl FnMut(usize) -> Result<T, PipelineError> {
+    let kind = spec.config.kind();
+    let mut stage_value: Option<T> = None;
+    move |j| {
+        let (cfg, point) = ctx.point_config(spec, j);
+        if point.is_none()
+            && let Some(value) = &stage_value
+        {
+            return Ok(value.clone());
+        }
+        let value = make(cfg).map_err(|e| ctx.param_error(kind, point, e))?;
+        if point.is_none() {
+            stage_value = Some(value.clone());
+        }
+        Ok(value)
+    }
+}
+
+/// A point stage: `make(config)` per point ([`shared_per_point`]); its output lags by the stage's
+/// `lookahead_frames`.
+fn point_stage<F: skelfilt_filters::PointFilter + Clone + Send + 'static>(
     spec: &StageSpec,
     ctx: &BuildContext<'_>,
     make: impl Fn(&StageConfig, &BuildContext<'_>) -> Result<F, ParamError>,
 ) -> Result<Built, PipelineError> {
-    let kind = spec.config.kind();
-    let stage = PointStage::per_point(ctx.names.len(), |j| {
-        let (cfg, point) = ctx.point_config(spec, j);
-        make(cfg, ctx).map_err(|e| ctx.param_error(kind, point, e))
-    })?
-    .with_lag(spec.config.lookahead_frames());
+    let stage = PointStage::per_point(ctx.names.len(), shared_per_point(spec, ctx, |cfg| make(cfg, ctx)))?
+        .with_lag(spec.config.lookahead_frames());
     Ok(Built::Causal(Box::new(stage)))
 }
 
@@ -1616,27 +1639,11 @@ fn kalman_rigid_stage<const N: usize>(
 /// A `kalman` stage of state size `N`, per-point parameters from the stage's config; with `constrain`, the
 /// rigid-pair feedback stage around it.
 fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
-    let kind = spec.config.kind();
-    // Points without an override share the stage's config: their filter is built once and copied (building
-    // one solves for the process noise and the gate thresholds, about 6 us per point).
-    let mut stage_filter: Option<Kalman<N>> = None;
     let filters = (0..ctx.names.len())
-        .map(|j| {
-            let (cfg, point) = ctx.point_config(spec, j);
-            if point.is_none()
-                && let Some(filter) = stage_filter
-            {
-                return Ok(filter);
-            }
+        .map(shared_per_point(spec, ctx, |cfg| {
             let c = kalman_cfg(cfg);
-            let filter = kalman_params::<N>(&c.filter, c.pass_through, ctx)
-                .map(Kalman::new)
-                .map_err(|e| ctx.param_error(kind, point, e))?;
-            if point.is_none() {
-                stage_filter = Some(filter);
-            }
-            Ok(filter)
-        })
+            kalman_params::<N>(&c.filter, c.pass_through, ctx).map(Kalman::new)
+        }))
         .collect::<Result<_, _>>()?;
     let kalman = KalmanStage { filters };
     match &kalman_cfg(&spec.config).constrain {
