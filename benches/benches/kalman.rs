@@ -1,6 +1,7 @@
 //! Per-frame cost of the linear Kalman family as point banks for 17, 31 and 64 points: order 0, 1 (constant
 //! velocity), 2 (constant acceleration), robust order 1 (gate + Huber), order 1 with adaptive measurement
-//! noise, fixed-lag order 1 (lag 10); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
+//! noise, fixed-lag order 1 (lag 10), the interacting multiple model filter (order 1, two models, gated: `imm2`;
+//! three models: `imm3`); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
 //! 17-joint frame; plus the offline RTS smoother and `tune` over a 1000-frame point. Goal: order-1 bank under
 //! 2 microseconds per 17-point frame.
 //!
@@ -11,8 +12,8 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
 use skelfilt_filters::kalman::{
-    AdaptiveNoise, DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, TuneOptions, rts_smooth,
-    tune,
+    AdaptiveNoise, DeParams, FixedLag, Imm, ImmParams, Kalman, KalmanDe, KalmanParams, RobustParams,
+    TuneOptions, rts_smooth, tune,
 };
 use skelfilt_filters::{PointBank, PointFilter, Provenance, VecPointBank};
 
@@ -60,6 +61,12 @@ fn banks(c: &mut Criterion) {
         &Kalman::new(p1.with_adaptive_noise(AdaptiveNoise::default())),
     );
     bench_bank(c, "order1_fixed_lag10", &FixedLag::<2, 10>::new(p1));
+    let imm2 = ImmParams::<2, 2>::from_noise(0.005, [2.0, 10.0], 100.0)
+        .and_then(|p| p.with_gate(0.999))
+        .expect("valid");
+    let imm3 = ImmParams::<2, 3>::from_noise(0.005, [1.0, 4.0, 16.0], 100.0).expect("valid");
+    bench_bank(c, "imm2_order1", &Imm::new(imm2));
+    bench_bank(c, "imm3_order1", &Imm::new(imm3));
 }
 
 fn offline(c: &mut Criterion) {

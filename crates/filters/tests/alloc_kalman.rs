@@ -1,11 +1,11 @@
-//! Counting-allocator proof: stepping every Kalman observer (order 0/1/2, robust, adaptive noise, fixed-lag) over
+//! Counting-allocator proof: stepping every Kalman observer (order 0/1/2, robust, adaptive noise, fixed-lag, IMM) over
 //! 31 points allocates nothing. `cargo test --release -p skelfilt-filters --test alloc_kalman` runs the full
 //! 100 000 frames per observer; an unoptimised build (debug `nalgebra` is ~50x slower) runs 1 000, which still crosses
 //! every path (missing samples, a long gap and re-initialisation, outliers, a stale timestamp).
 //!
 //! Only allocations made by the test's own thread are counted (the test harness may allocate on its thread).
 
-use skelfilt_filters::kalman::{AdaptiveNoise, FixedLag, Kalman, KalmanParams, RobustParams};
+use skelfilt_filters::kalman::{AdaptiveNoise, FixedLag, Imm, ImmParams, Kalman, KalmanParams, RobustParams};
 use skelfilt_filters::{GapPolicy, PointBank, PointFilter, Provenance, VecPointBank};
 
 mod common;
@@ -61,7 +61,7 @@ fn stepping_kalman_observers_does_not_allocate() {
     let gap = GapPolicy::new(10);
     let robust = RobustParams::new(0.9999).unwrap();
     let adaptive = AdaptiveNoise::default();
-    let cases: [(&str, (usize, [usize; 6])); 8] = [
+    let cases: [(&str, (usize, [usize; 6])); 10] = [
         (
             "order 0",
             count(&Kalman::new(KalmanParams::<1>::new(q, r).unwrap().with_gap(gap))),
@@ -106,6 +106,24 @@ fn stepping_kalman_observers_does_not_allocate() {
             "fixed-lag order 1, lag 5",
             count(&FixedLag::<2, 5>::new(
                 KalmanParams::<2>::new(q, r).unwrap().with_gap(gap),
+            )),
+        ),
+        (
+            "gated IMM order 1, two models",
+            count(&Imm::new(
+                ImmParams::<2, 2>::new([q / 100.0, q], r)
+                    .unwrap()
+                    .with_gap(gap)
+                    .with_gate(0.999)
+                    .unwrap(),
+            )),
+        ),
+        (
+            "IMM order 2, three models",
+            count(&Imm::new(
+                ImmParams::<3, 3>::new([q / 100.0, q, 100.0 * q], r)
+                    .unwrap()
+                    .with_gap(gap),
             )),
         ),
         (

@@ -518,6 +518,17 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
          gate_probability = 0.999\nper_coordinate = true\nconstrain = { discover = \"1 s\" }\n",
     ),
+    // Interacting multiple models (Blom & Bar-Shalom 1988): per coordinate a calm (2 Hz) and an agile (10 Hz)
+    // constant-velocity model, modes lasting 2 s on average, gated at 0.999; then with the rigid-pair feedback.
+    (
+        "imm",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\n",
+    ),
+    (
+        "imm+rigid_feedback",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\n\
+         constrain = { discover = \"1 s\" }\n",
+    ),
     (
         "fixed_lag20+rigid",
         "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\

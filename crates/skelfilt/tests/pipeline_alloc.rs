@@ -22,6 +22,9 @@ gate_probability = 0.999
 kind = "fixed_lag"
 lag = 4
 [[stage]]
+kind = "imm"
+bandwidths_hz = [1, 4, 16]
+[[stage]]
 kind = "one_euro"
 beta = 0.3
 [[stage]]

@@ -1,6 +1,6 @@
-//! Proves the `kalman` stage with `constrain` (rigid-pair feedback) never allocates once built: through the
-//! warm-up, the discoveries of the pairs, with the unconstrained reference filters, with velocity feedback
-//! and with the covariance-weighted split.
+//! Proves the `kalman` and `imm` stages with `constrain` (rigid-pair feedback) never allocate once built:
+//! through the warm-up, the discoveries of the pairs, with the unconstrained reference filters, with velocity
+//! feedback and with the covariance-weighted split.
 
 use skelfilt::Units;
 use skelfilt::pipeline::{Pipeline, StreamLayout};
@@ -14,18 +14,26 @@ mod triangles;
 use triangles::{POINTS, frame};
 
 #[test]
-fn kalman_with_rigid_feedback_does_not_allocate() {
+fn kalman_and_imm_with_rigid_feedback_do_not_allocate() {
     let frames: Vec<Vec<f64>> = (0..900).map(frame).collect();
     let names: Vec<String> = (0..POINTS).map(|j| format!("p{j}")).collect();
-    for table in [
-        "discover = 50\n",
-        "discover = 50\nvelocity = \"shift\"\nlearn = \"output\"\n",
-        "discover = 50\nweights = \"covariance\"\n",
+    for (filter, table) in [
+        ("kind = \"kalman\"\ngate_probability = 0.999", "discover = 50\n"),
+        (
+            "kind = \"kalman\"\ngate_probability = 0.999",
+            "discover = 50\nvelocity = \"shift\"\nlearn = \"output\"\n",
+        ),
+        (
+            "kind = \"kalman\"\ngate_probability = 0.999",
+            "discover = 50\nweights = \"covariance\"\n",
+        ),
+        ("kind = \"imm\"", "discover = 50\nweights = \"covariance\"\n"),
+        (
+            "kind = \"imm\"\nbandwidths_hz = [1, 4, 16]",
+            "discover = 50\nvelocity = \"shift\"\n",
+        ),
     ] {
-        let pipe = Pipeline::from_toml(&format!(
-            "[[stage]]\nkind = \"kalman\"\ngate_probability = 0.999\n[stage.constrain]\n{table}"
-        ))
-        .unwrap();
+        let pipe = Pipeline::from_toml(&format!("[[stage]]\n{filter}\n[stage.constrain]\n{table}")).unwrap();
         let mut online = pipe
             .online(&StreamLayout::new(names.clone(), 100.0, Units::M))
             .unwrap();
@@ -41,7 +49,7 @@ fn kalman_with_rigid_feedback_does_not_allocate() {
         assert_eq!(
             after - before,
             0,
-            "{table}: update allocated {} times",
+            "{filter} / {table}: update allocated {} times",
             after - before
         );
         assert!(checksum.is_finite());

@@ -426,7 +426,7 @@ pub struct Kalman<const N: usize, T = WienerProcess<N>, O = PositionObservation>
 }
 
 /// Rank of a flag for the point's summary flag: higher is less trustworthy.
-const fn distrust(flag: Provenance) -> u8 {
+pub(crate) const fn distrust(flag: Provenance) -> u8 {
     match flag {
         Provenance::Measured => 0,
         Provenance::Filtered => 1,

@@ -14,6 +14,8 @@
 //!   forgetting, outlier gate and bounds (module [`adaptive`]).
 //! * [`rts_smooth`] (offline, `alloc`) and [`FixedLag`] (online, look-ahead `L` frames): RTS smoothing
 //!   (module [`rts`]).
+//! * [`Imm`]: interacting multiple models, per coordinate a calm and an agile kinematic filter mixed by a
+//!   Markov chain (Blom & Bar-Shalom 1988; module [`imm`]).
 //! * [`KalmanDe`] (`alloc`): a bank of filters whose outputs are corrected towards bone lengths by
 //!   differential evolution with feedback (Das et al.), the survey's hybrid comparison method.
 //!
@@ -24,6 +26,7 @@ pub mod adaptive;
 mod de;
 pub mod ekf;
 mod fixed_lag;
+pub mod imm;
 mod linear;
 mod models;
 pub mod robust;
@@ -40,6 +43,7 @@ pub use ekf::{
     Update,
 };
 pub use fixed_lag::FixedLag;
+pub use imm::{Imm, ImmCv2, ImmParams};
 pub use linear::{Kalman, KalmanParams};
 pub use models::{ObservationModel, PositionObservation, TransitionModel, WienerProcess};
 pub use robust::{RobustParams, chi2_quantile};

@@ -10,7 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::kalman::{
-    AdaptiveNoise, DeParams, FixedLag, Kalman, KalmanDe, KalmanParams, RobustParams, rts_smooth,
+    AdaptiveNoise, DeParams, FixedLag, Imm, ImmParams, Kalman, KalmanDe, KalmanParams, RobustParams,
+    rts_smooth,
 };
 use skelfilt_filters::{
     ButterworthParams, ButterworthSos, DistanceMode, Ema, EmaParams, GapPolicy, Hampel, HampelParams, Holt,
@@ -73,6 +74,8 @@ pub enum StageConfig {
     Rts(KalmanConfig),
     /// Fixed-lag RTS smoother: online, each output `lag` frames behind its input.
     FixedLag(FixedLagConfig),
+    /// Interacting multiple model filter per coordinate: a calm and an agile Kalman model mixed (causal).
+    Imm(ImmConfig),
     /// Projection of every frame onto bone lengths: the motion's bones (offline), rigid pairs found in the data,
     /// or given pairs (online with running-median lengths).
     Bones(BonesConfig),
@@ -132,6 +135,7 @@ impl StageConfig {
         "kalman",
         "rts",
         "fixed_lag",
+        "imm",
         "bones",
         "particle",
         "kalman_de",
@@ -162,6 +166,7 @@ impl StageConfig {
         "kalman",
         "rts",
         "fixed_lag",
+        "imm",
         "bones",
         "particle",
         "kalman_de",
@@ -184,6 +189,7 @@ impl StageConfig {
             Self::Kalman(_) => "kalman",
             Self::Rts(_) => "rts",
             Self::FixedLag(_) => "fixed_lag",
+            Self::Imm(_) => "imm",
             Self::Bones(_) => "bones",
             Self::Particle(_) => "particle",
             Self::KalmanDe(_) => "kalman_de",
@@ -849,6 +855,94 @@ impl Default for KalmanDeConfig {
     }
 }
 
+/// Parameters of the interacting multiple model filter (`kind = "imm"`, Blom & Bar-Shalom 1988; see
+/// [`skelfilt_filters::kalman::imm`]): per coordinate, one kinematic Kalman model of order `order` per bandwidth in
+/// `bandwidths_hz` (each model's process noise chosen as `kalman`'s `bandwidth_hz` does), mixed by a Markov
+/// chain whose modes last `mode_time_s` on average. A `gate_probability` rejects a coordinate no model explains
+/// (chi-square, 1 degree of freedom; flagged `rejected`), with the lock-out guard after `max_rejections`
+/// consistent rejections. The defaults (2 and 10 Hz, 2 s, gate 0.999, 2 rejections) were chosen on the shared
+/// recordings under the survey's noise (`skelfilt eval`, method `imm`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImmConfig {
+    /// 0 (position random walk), 1 (constant velocity, default) or 2 (constant acceleration), for every model.
+    pub order: usize,
+    /// Measurement noise standard deviation, metres (0.01).
+    pub measurement_std: f64,
+    /// One model per motion bandwidth, Hz: two or three of them (`[2, 10]`).
+    pub bandwidths_hz: Vec<f64>,
+    /// Mean time in one mode, seconds (2).
+    pub mode_time_s: f64,
+    /// Chi-square gate probability in `[0.5, 1)` per coordinate (0.999); `gate = false` turns the gate off.
+    pub gate_probability: f64,
+    /// Whether the gate is on (default `true`).
+    pub gate: bool,
+    /// Consecutive consistent rejections before a coordinate re-initialises (2).
+    pub max_rejections: u32,
+    /// Longest bridged gap (default 10 frames).
+    pub max_gap: Option<FrameSpan>,
+    /// Rigid-pair constraint fed back into the models' states after every update, as `kalman`'s
+    /// (`constrain = {}` for the defaults; see [`KalmanConstraintConfig`]).
+    pub constrain: Option<KalmanConstraintConfig>,
+}
+
+impl Default for ImmConfig {
+    fn default() -> Self {
+        Self {
+            order: 1,
+            measurement_std: 0.01,
+            bandwidths_hz: vec![2.0, 10.0],
+            mode_time_s: ImmParams::<2, 2>::DEFAULT_MODE_TIME_S,
+            gate_probability: 0.999,
+            gate: true,
+            max_rejections: ImmParams::<2, 2>::DEFAULT_MAX_REJECTIONS,
+            max_gap: None,
+            constrain: None,
+        }
+    }
+}
+
+/// The IMM parameters of state size `N` with `M` models for a config, in the data's units.
+fn imm_params<const N: usize, const M: usize>(
+    c: &ImmConfig,
+    ctx: &BuildContext<'_>,
+) -> Result<ImmParams<N, M>, ParamError> {
+    let mut bandwidths = [0.0; M];
+    bandwidths.copy_from_slice(&c.bandwidths_hz);
+    let params = ImmParams::<N, M>::from_noise(ctx.length(c.measurement_std), bandwidths, ctx.rate_hz)?
+        .with_mode_time(c.mode_time_s)?
+        .with_max_rejections(c.max_rejections)
+        .with_gap(gap_policy(c.max_gap, ctx));
+    if c.gate {
+        params.with_gate(c.gate_probability)
+    } else {
+        Ok(params)
+    }
+}
+
+/// Builds an `imm` stage of state size `N` with `M` models.
+fn imm_stage<const N: usize, const M: usize>(
+    spec: &StageSpec,
+    ctx: &BuildContext<'_>,
+) -> Result<Built, PipelineError> {
+    let filters = (0..ctx.names.len())
+        .map(shared_per_point(spec, ctx, |cfg| {
+            let StageConfig::Imm(c) = cfg else {
+                unreachable!("per-point configs share the stage's kind")
+            };
+            imm_params::<N, M>(c, ctx).map(Imm::new)
+        }))
+        .collect::<Result<_, _>>()?;
+    let imm = AxisStage { filters };
+    let StageConfig::Imm(c) = &spec.config else {
+        unreachable!("an imm stage's config")
+    };
+    match &c.constrain {
+        Some(c) => Ok(Built::Causal(Box::new(rigid_feedback_stage(imm, c, spec, ctx)?))),
+        None => Ok(Built::Causal(Box::new(imm))),
+    }
+}
+
 /// The offline operation of a `kalman_de` stage of state size `N`.
 fn kalman_de_op<const N: usize>(c: &KalmanDeConfig, ctx: &BuildContext<'_>) -> Result<OfflineOp, ParamError> {
     let kalman = kalman_params::<N>(&c.filter, false, ctx)?;
@@ -1437,13 +1531,48 @@ fn kalman_params<const N: usize>(
     })
 }
 
-/// The `kalman` stage: one [`Kalman`] filter per point, writing one flag per coordinate (a coordinate can be
-/// measured while another of the same point is predicted).
-struct KalmanStage<const N: usize> {
-    filters: Vec<Kalman<N>>,
+/// A point filter with one flag per coordinate whose position the rigid-pair feedback can correct: the filters
+/// of the `kalman` and `imm` stages.
+trait AxisFilter: skelfilt_filters::PointFilter + Clone + Send + 'static {
+    /// The flag of each coordinate of the last step.
+    fn axis_flags(&self) -> [Provenance; 3];
+    /// The variance of the position estimate, the mean over the three axes.
+    fn position_variance(&self) -> f64;
+    /// Moves the position by `delta` and the velocity by `velocity_gain * delta`, keeping the covariances.
+    fn shift_position(&mut self, delta: [f64; 3], velocity_gain: f64);
 }
 
-impl<const N: usize> CausalStage for KalmanStage<N> {
+impl<const N: usize> AxisFilter for Kalman<N> {
+    fn axis_flags(&self) -> [Provenance; 3] {
+        Kalman::axis_flags(self)
+    }
+    fn position_variance(&self) -> f64 {
+        self.axis_covariances().iter().map(|p| p[(0, 0)]).sum::<f64>() / 3.0
+    }
+    fn shift_position(&mut self, delta: [f64; 3], velocity_gain: f64) {
+        Kalman::shift_position(self, delta, velocity_gain);
+    }
+}
+
+impl<const N: usize, const M: usize> AxisFilter for Imm<N, M> {
+    fn axis_flags(&self) -> [Provenance; 3] {
+        Imm::axis_flags(self)
+    }
+    fn position_variance(&self) -> f64 {
+        (0..3).map(|a| self.position_variance(a)).sum::<f64>() / 3.0
+    }
+    fn shift_position(&mut self, delta: [f64; 3], velocity_gain: f64) {
+        Imm::shift_position(self, delta, velocity_gain);
+    }
+}
+
+/// The `kalman` and `imm` stages: one filter per point, writing one flag per coordinate (a coordinate can be
+/// measured while another of the same point is predicted).
+struct AxisStage<F> {
+    filters: Vec<F>,
+}
+
+impl<F: AxisFilter> CausalStage for AxisStage<F> {
     #[inline]
     fn step(
         &mut self,
@@ -1480,13 +1609,13 @@ impl<const N: usize> CausalStage for KalmanStage<N> {
     }
 }
 
-/// A `kalman` stage with `constrain`: the filters, the online rigid-pair projection of their output, and the
+/// A `kalman` or `imm` stage with `constrain`: the filters, the online rigid-pair projection of their output, and the
 /// feedback of the projection into their states (see [`KalmanConstraintConfig`]). Does not allocate per step.
-struct KalmanRigidStage<const N: usize> {
-    kalman: KalmanStage<N>,
+struct RigidFeedbackStage<F> {
+    kalman: AxisStage<F>,
     rigid: OnlineRigid,
     // The same filters without feedback, their output and flags (`learn = "unconstrained"`).
-    shadow: Option<(KalmanStage<N>, Vec<f64>, Vec<Provenance>)>,
+    shadow: Option<(AxisStage<F>, Vec<f64>, Vec<Provenance>)>,
     // The filters' output before the projection.
     before: Vec<f64>,
     // Each point's position variance (`weights = "covariance"`).
@@ -1496,7 +1625,7 @@ struct KalmanRigidStage<const N: usize> {
     last_t_ns: Option<i64>,
 }
 
-impl<const N: usize> CausalStage for KalmanRigidStage<N> {
+impl<F: AxisFilter> CausalStage for RigidFeedbackStage<F> {
     fn step(
         &mut self,
         t_ns: i64,
@@ -1516,7 +1645,7 @@ impl<const N: usize> CausalStage for KalmanRigidStage<N> {
         };
         if let Some(v) = &mut self.variances {
             for (v, f) in v.iter_mut().zip(&self.kalman.filters) {
-                *v = f.axis_covariances().iter().map(|p| p[(0, 0)]).sum::<f64>() / 3.0;
+                *v = f.position_variance();
             }
         }
         self.rigid
@@ -1554,30 +1683,33 @@ impl<const N: usize> CausalStage for KalmanRigidStage<N> {
     }
 }
 
-/// Builds the constrained form of a `kalman` stage around its filters.
-fn kalman_rigid_stage<const N: usize>(
-    kalman: KalmanStage<N>,
+/// Builds the constrained form of a `kalman` or `imm` stage around its filters.
+fn rigid_feedback_stage<F: AxisFilter>(
+    kalman: AxisStage<F>,
     c: &KalmanConstraintConfig,
     spec: &StageSpec,
     ctx: &BuildContext<'_>,
-) -> Result<KalmanRigidStage<N>, PipelineError> {
+) -> Result<RigidFeedbackStage<F>, PipelineError> {
     let kind = spec.config.kind();
     let fail = |message: String| PipelineError::Stage {
         stage: ctx.stage,
         kind,
         message,
     };
-    if kalman_cfg(&spec.config).pass_through {
+    if matches!(&spec.config, StageConfig::Kalman(k) if k.pass_through) {
         return Err(fail(
             "`constrain` feeds the projection back into the filter's state; it cannot go with `pass_through`"
                 .to_owned(),
         ));
     }
-    if let Some((p, _)) = spec
-        .points
-        .iter()
-        .find(|(_, o)| !matches!(o, StageConfig::Kalman(o) if o.constrain.as_ref() == Some(c)))
-    {
+    if let Some((p, _)) = spec.points.iter().find(|(_, o)| {
+        let own = match o {
+            StageConfig::Kalman(o) => o.constrain.as_ref(),
+            StageConfig::Imm(o) => o.constrain.as_ref(),
+            _ => None,
+        };
+        own != Some(c)
+    }) {
         return Err(fail(format!(
             "point `{p}` overrides `constrain`; the constraint couples all points of the stage"
         )));
@@ -1619,12 +1751,12 @@ fn kalman_rigid_stage<const N: usize>(
         }
     };
     let shadow = (c.learn == FeedbackLearn::Unconstrained).then(|| {
-        let copy = KalmanStage {
+        let copy = AxisStage {
             filters: kalman.filters.clone(),
         };
         (copy, vec![0.0; 3 * points], vec![Provenance::Missing; 3 * points])
     });
-    Ok(KalmanRigidStage {
+    Ok(RigidFeedbackStage {
         kalman,
         rigid,
         shadow,
@@ -1645,9 +1777,11 @@ fn kalman_stage<const N: usize>(spec: &StageSpec, ctx: &BuildContext<'_>) -> Res
             kalman_params::<N>(&c.filter, c.pass_through, ctx).map(Kalman::new)
         }))
         .collect::<Result<_, _>>()?;
-    let kalman = KalmanStage { filters };
+    let kalman = AxisStage { filters };
     match &kalman_cfg(&spec.config).constrain {
-        Some(c) => Ok(Built::Causal(Box::new(kalman_rigid_stage(kalman, c, spec, ctx)?))),
+        Some(c) => Ok(Built::Causal(Box::new(rigid_feedback_stage(
+            kalman, c, spec, ctx,
+        )?))),
         None => Ok(Built::Causal(Box::new(kalman))),
     }
 }
@@ -1909,6 +2043,43 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         #[cfg(feature = "lowrank")]
         StageConfig::Dictionary(c) => learned::build_dictionary(c, spec, ctx),
         StageConfig::Bones(c) => bones_stage(c, spec, ctx),
+        StageConfig::Imm(c) => {
+            // Every point shares the order and the model count: they size the filters.
+            let shape = |o: &ImmConfig| (o.order, o.bandwidths_hz.len());
+            if let Some((name, _)) = spec
+                .points
+                .iter()
+                .find(|(_, o)| !matches!(o, StageConfig::Imm(o) if shape(o) == shape(c)))
+            {
+                return Err(ctx.param_error(
+                    kind,
+                    Some(name),
+                    ParamError::BadInteger {
+                        name: "bandwidths_hz",
+                        value: c.bandwidths_hz.len(),
+                        rule: "the order and the number of models must be the same for every point of the stage",
+                    },
+                ));
+            }
+            match shape(c) {
+                (0, 2) => imm_stage::<1, 2>(spec, ctx),
+                (1, 2) => imm_stage::<2, 2>(spec, ctx),
+                (2, 2) => imm_stage::<3, 2>(spec, ctx),
+                (0, 3) => imm_stage::<1, 3>(spec, ctx),
+                (1, 3) => imm_stage::<2, 3>(spec, ctx),
+                (2, 3) => imm_stage::<3, 3>(spec, ctx),
+                (order, _) if order > 2 => Err(ctx.param_error(kind, None, kalman_order_error(order))),
+                (_, models) => Err(ctx.param_error(
+                    kind,
+                    None,
+                    ParamError::BadInteger {
+                        name: "bandwidths_hz",
+                        value: models,
+                        rule: "an IMM stage mixes two or three models: give two or three bandwidths",
+                    },
+                )),
+            }
+        }
         StageConfig::Particle(c) => {
             // Every point shares the particle count: it sizes the filters.
             if let Some((name, _)) = spec

@@ -1,0 +1,533 @@
+//! Interacting multiple model (IMM) filter: per coordinate, `M` kinematic Kalman filters of the same order with
+//! different process noises (a calm and an agile model), mixed by a Markov chain over the modes.
+//!
+//! A single Kalman filter trades lag against noise with one bandwidth for the whole recording. Human joints
+//! alternate between holding still (stance, a resting hand) and fast swings, so the best bandwidth changes from
+//! second to second; the IMM estimator keeps one filter per bandwidth and weighs them by how well each has
+//! predicted the recent measurements (Blom & Bar-Shalom 1988, "The interacting multiple model algorithm for
+//! systems with Markovian switching coefficients", IEEE TAC 33(8); Bar-Shalom, Li & Kirubarajan 2001,
+//! *Estimation with Applications to Tracking and Navigation*, section 11.6.6). One step, for each coordinate:
+//!
+//! ```text
+//! mixing:   c_j = sum_i pi_ij mu_i,   w_ij = pi_ij mu_i / c_j
+//!           x0_j = sum_i w_ij x_i,    P0_j = sum_i w_ij (P_i + (x_i - x0_j)(x_i - x0_j)')
+//! predict:  x_j = F(dt) x0_j,         P_j = F P0_j F' + Q_j(dt)             (each model j, Joseph update below)
+//! update:   nu_j = z - H x_j,  S_j = H P_j H' + R / c,  K_j = P_j H' / S_j
+//!           x_j += K_j nu_j,   P_j = (I - K_j H) P_j (I - K_j H)' + K_j (R / c) K_j'
+//!           L_j = N(nu_j; 0, S_j),    mu_j = c_j L_j / sum_k c_k L_k
+//! output:   x = sum_j mu_j H x_j
+//! ```
+//!
+//! with the Markov matrix `pi_ii = exp(-dt / tau)`, `pi_ij = (1 - pi_ii) / (M - 1)`: a mode lasts `tau`
+//! seconds on average whatever the frame rate ([`ImmParams::with_mode_time`]). A missing coordinate (or a
+//! confidence that is not finite and positive) is mixed and predicted only, `mu_j = c_j`, flagged
+//! [`Provenance::Predicted`] up to the gap policy's `max_gap`, then `NaN` ([`Provenance::Missing`]) until the
+//! next measurement re-initialises it. The mode probabilities are computed from likelihood ratios to the
+//! model with the smallest normalised innovation, so they cannot all underflow.
+//!
+//! **Gate** ([`ImmParams::with_gate`]): a coordinate that no model explains, `min_j nu_j^2 / S_j > chi2_1(p)`,
+//! is rejected (mixed and predicted, `mu_j = c_j`, flagged [`Provenance::Rejected`]), with the lock-out guard of
+//! [`super::robust`]: a run of rejections counts while consecutive rejected innovations agree,
+//! `|nu_k - nu_(k-1)|^2 / (S_k + S_(k-1)) <= chi2_1(p)` (those of the model with the smallest distance), and
+//! after `max_rejections` of them the next consistent failure re-initialises the coordinate at the measurement.
+//!
+//! Each coordinate has its own modes (x, y and z of a joint need not be fast at the same time): on the shared
+//! recordings under the survey's low-error jitter this was 4 % better than one mode per point.
+//!
+//! Initialisation: the first measurement of a coordinate sets every model's position, higher derivatives
+//! zero, `P = diag(initial_variance)` (as [`super::Kalman`]), and equal mode probabilities. `step` never
+//! allocates.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::linear::{KalmanParams, distrust};
+use super::models::{TransitionModel, WienerProcess};
+use super::robust::chi2_quantile;
+use crate::{FrameClock, GapPolicy, GapState, ParamError, PointFilter, PointSample, Provenance, Tick};
+
+/// Validated parameters of an [`Imm`] filter of `M` models with `N` states per axis (order `N - 1`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImmParams<const N: usize, const M: usize> {
+    q: [f64; M],
+    r: f64,
+    initial_variance: SVector<f64, N>,
+    mode_time_s: f64,
+    gate_probability: Option<f64>,
+    gate: f64,
+    max_rejections: u32,
+    gap: GapPolicy,
+}
+
+impl<const N: usize, const M: usize> ImmParams<N, M> {
+    /// Default mean time in one mode, seconds.
+    pub const DEFAULT_MODE_TIME_S: f64 = 2.0;
+    /// Default number of consecutive consistent rejections before re-initialising (with a gate).
+    pub const DEFAULT_MAX_REJECTIONS: u32 = 2;
+
+    /// `M` continuous white-noise models of order `N - 1` with spectral densities `q` (units^2 / s^(2N-1)),
+    /// measured with variance `r` per coordinate; the initial covariance of [`KalmanParams::new`], mode time
+    /// [`Self::DEFAULT_MODE_TIME_S`], no gate, gap policy [`GapPolicy::DEFAULT`].
+    ///
+    /// # Errors
+    /// [`ParamError::NotPositive`] if a `q` or `r` is not finite and positive; [`ParamError::BadInteger`] for
+    /// fewer than two models.
+    pub fn new(q: [f64; M], r: f64) -> Result<Self, ParamError> {
+        if M < 2 {
+            return Err(ParamError::BadInteger {
+                name: "models",
+                value: M,
+                rule: "an IMM filter mixes at least two models",
+            });
+        }
+        for &qm in &q {
+            ParamError::check_positive("process_noise_density", qm)?;
+        }
+        let base = KalmanParams::<N>::new(q[0], r)?;
+        Ok(Self {
+            q,
+            r,
+            initial_variance: *base.initial_variance(),
+            mode_time_s: Self::DEFAULT_MODE_TIME_S,
+            gate_probability: None,
+            gate: f64::INFINITY,
+            max_rejections: Self::DEFAULT_MAX_REJECTIONS,
+            gap: GapPolicy::DEFAULT,
+        })
+    }
+
+    /// One model per motion bandwidth (Hz, each the -3 dB frequency of its steady-state filter), with the
+    /// process noise of [`KalmanParams::from_noise`] for the measurement noise standard deviation and the nominal
+    /// sample rate, and that function's initial covariance.
+    ///
+    /// # Errors
+    /// As [`KalmanParams::from_noise`] for each bandwidth, and [`ParamError::BadInteger`] for fewer than two
+    /// models.
+    pub fn from_noise(
+        measurement_std: f64,
+        bandwidths_hz: [f64; M],
+        sample_rate_hz: f64,
+    ) -> Result<Self, ParamError> {
+        let mut q = [0.0; M];
+        let mut initial_variance = SVector::zeros();
+        for (qm, &bw) in q.iter_mut().zip(&bandwidths_hz) {
+            let p = KalmanParams::<N>::from_noise(measurement_std, bw, sample_rate_hz)?;
+            *qm = p.q();
+            initial_variance = *p.initial_variance();
+        }
+        Ok(Self {
+            initial_variance,
+            ..Self::new(q, measurement_std * measurement_std)?
+        })
+    }
+
+    /// The mean time in one mode, seconds: the switching probability over a step of `dt` seconds is
+    /// `1 - exp(-dt / mode_time_s)`.
+    ///
+    /// # Errors
+    /// [`ParamError::NotPositive`] if it is not finite and positive.
+    pub fn with_mode_time(self, mode_time_s: f64) -> Result<Self, ParamError> {
+        Ok(Self {
+            mode_time_s: ParamError::check_positive("mode_time_s", mode_time_s)?,
+            ..self
+        })
+    }
+
+    /// A chi-square gate at `gate_probability` (1 degree of freedom per coordinate) with the lock-out guard.
+    ///
+    /// # Errors
+    /// [`ParamError::OutOfRange`] if `gate_probability` is not in `[0.5, 1 - 1e-12]`.
+    pub fn with_gate(self, gate_probability: f64) -> Result<Self, ParamError> {
+        let p = ParamError::check_range("gate_probability", gate_probability, 0.5, 1.0 - 1e-12)?;
+        Ok(Self {
+            gate_probability: Some(p),
+            gate: chi2_quantile(1, p),
+            ..self
+        })
+    }
+
+    /// Consecutive consistent rejections tolerated before re-initialising (see the module docs).
+    #[must_use]
+    pub fn with_max_rejections(self, max_rejections: u32) -> Self {
+        Self {
+            max_rejections,
+            ..self
+        }
+    }
+
+    /// Replaces the gap policy.
+    #[must_use]
+    pub fn with_gap(self, gap: GapPolicy) -> Self {
+        Self { gap, ..self }
+    }
+
+    /// The process noise spectral density of each model.
+    pub const fn q(&self) -> &[f64; M] {
+        &self.q
+    }
+
+    /// The measurement variance per coordinate.
+    pub const fn r(&self) -> f64 {
+        self.r
+    }
+
+    /// The mean time in one mode, seconds.
+    pub const fn mode_time_s(&self) -> f64 {
+        self.mode_time_s
+    }
+
+    /// The gate probability, if gated.
+    pub const fn gate_probability(&self) -> Option<f64> {
+        self.gate_probability
+    }
+
+    /// The gap policy.
+    pub const fn gap(&self) -> GapPolicy {
+        self.gap
+    }
+}
+
+/// The models and mode probabilities of one coordinate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Axis<const N: usize, const M: usize> {
+    x: [SVector<f64, N>; M],
+    p: [SMatrix<f64, N, N>; M],
+    mu: [f64; M],
+    live: bool,
+    gap: GapState,
+    rejections: u32,
+    // Innovation and its variance of the last rejected measurement (lock-out guard).
+    rejected: (f64, f64),
+}
+
+impl<const N: usize, const M: usize> Axis<N, M> {
+    fn empty() -> Self {
+        Self {
+            x: [SVector::zeros(); M],
+            p: [SMatrix::zeros(); M],
+            mu: [0.0; M],
+            live: false,
+            gap: GapState::new(),
+            rejections: 0,
+            rejected: (0.0, 0.0),
+        }
+    }
+
+    fn init(&mut self, z: f64, initial_variance: &SVector<f64, N>) {
+        for (x, p) in self.x.iter_mut().zip(&mut self.p) {
+            *x = SVector::zeros();
+            x[0] = z;
+            *p = SMatrix::from_diagonal(initial_variance);
+        }
+        self.mu = [1.0 / M as f64; M];
+        self.live = true;
+        self.rejections = 0;
+    }
+
+    /// The combined position `sum_j mu_j x_j[0]`.
+    fn position(&self) -> f64 {
+        self.x.iter().zip(&self.mu).map(|(x, mu)| mu * x[0]).sum()
+    }
+
+    /// Mixing and prediction; returns the predicted mode probabilities `c`.
+    fn mix_predict(&mut self, step: &StepModels<N, M>) -> [f64; M] {
+        let mut c = [0.0; M];
+        for (j, cj) in c.iter_mut().enumerate() {
+            *cj = (0..M).map(|i| step.pi(i, j) * self.mu[i]).sum();
+        }
+        let (x_old, p_old) = (self.x, self.p);
+        for j in 0..M {
+            let (x0, p0) = if c[j] > 0.0 {
+                let weight = |i: usize| step.pi(i, j) * self.mu[i] / c[j];
+                let mut x0 = SVector::<f64, N>::zeros();
+                for (i, x) in x_old.iter().enumerate() {
+                    x0 += x * weight(i);
+                }
+                let mut p0 = SMatrix::<f64, N, N>::zeros();
+                for (i, (x, p)) in x_old.iter().zip(&p_old).enumerate() {
+                    let d = x - x0;
+                    p0 += (p + d * d.transpose()) * weight(i);
+                }
+                (x0, p0)
+            } else {
+                // A mode that cannot be reached keeps its own state.
+                (x_old[j], p_old[j])
+            };
+            self.x[j] = step.f * x0;
+            let p = step.f * p0 * step.f.transpose() + step.q[j];
+            self.p[j] = (p + p.transpose()) * 0.5;
+        }
+        c
+    }
+}
+
+/// Transition, process noises and Markov matrix of the last distinct `dt`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StepModels<const N: usize, const M: usize> {
+    dt: f64,
+    f: SMatrix<f64, N, N>,
+    q: [SMatrix<f64, N, N>; M],
+    stay: f64,
+    switch: f64,
+}
+
+impl<const N: usize, const M: usize> StepModels<N, M> {
+    #[inline]
+    fn pi(&self, i: usize, j: usize) -> f64 {
+        if i == j { self.stay } else { self.switch }
+    }
+}
+
+/// An interacting multiple model filter of one 3D point: per coordinate, `M` kinematic models of order `N - 1`
+/// mixed by a Markov chain (see the [module docs](self)). Implements [`PointFilter`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Imm<const N: usize, const M: usize> {
+    params: ImmParams<N, M>,
+    axes: [Axis<N, M>; 3],
+    clock: FrameClock,
+    models: StepModels<N, M>,
+    axis_flags: [Provenance; 3],
+    last: PointSample,
+}
+
+/// Order 1 (constant velocity) with two models: the common configuration.
+pub type ImmCv2 = Imm<2, 2>;
+
+impl<const N: usize, const M: usize> Imm<N, M> {
+    /// A filter with no state yet.
+    pub fn new(params: ImmParams<N, M>) -> Self {
+        Self {
+            params,
+            axes: [Axis::empty(); 3],
+            clock: FrameClock::new(),
+            models: StepModels {
+                dt: f64::NAN,
+                f: SMatrix::zeros(),
+                q: [SMatrix::zeros(); M],
+                stay: 1.0,
+                switch: 0.0,
+            },
+            axis_flags: [Provenance::Missing; 3],
+            last: PointSample::MISSING,
+        }
+    }
+
+    /// The parameters.
+    pub const fn params(&self) -> &ImmParams<N, M> {
+        &self.params
+    }
+
+    /// The mode probabilities of coordinate `axis` (0 = x, 1 = y, 2 = z), in the order of the models.
+    ///
+    /// # Panics
+    /// If `axis > 2`.
+    #[track_caller]
+    pub fn mode_probabilities(&self, axis: usize) -> [f64; M] {
+        self.axes[axis].mu
+    }
+
+    /// The state of model `model` on coordinate `axis` (position first).
+    ///
+    /// # Panics
+    /// If `axis > 2` or `model >= M`.
+    #[track_caller]
+    pub fn model_state(&self, axis: usize, model: usize) -> &SVector<f64, N> {
+        &self.axes[axis].x[model]
+    }
+
+    /// The covariance of model `model` on coordinate `axis`.
+    ///
+    /// # Panics
+    /// If `axis > 2` or `model >= M`.
+    #[track_caller]
+    pub fn model_covariance(&self, axis: usize, model: usize) -> &SMatrix<f64, N, N> {
+        &self.axes[axis].p[model]
+    }
+
+    /// The flag of each output coordinate of the last step.
+    pub const fn axis_flags(&self) -> [Provenance; 3] {
+        self.axis_flags
+    }
+
+    /// The variance of coordinate `axis`'s combined position estimate (`NaN` without a state): the variance of
+    /// the mixture,
+    ///
+    /// ```text
+    /// var = sum_j mu_j (P_j[0][0] + (x_j[0] - x)^2),   x = sum_j mu_j x_j[0]
+    /// ```
+    ///
+    /// # Panics
+    /// If `axis > 2`.
+    #[track_caller]
+    pub fn position_variance(&self, axis: usize) -> f64 {
+        let a = &self.axes[axis];
+        if !a.live {
+            return f64::NAN;
+        }
+        let x = a.position();
+        (0..M)
+            .map(|j| a.mu[j] * (a.p[j][(0, 0)] + (a.x[j][0] - x) * (a.x[j][0] - x)))
+            .sum()
+    }
+
+    /// Moves every model's position on each axis by `delta`, and (order 1 and up) its velocity by
+    /// `velocity_gain * delta`, keeping covariances and mode probabilities, so the combined position moves by
+    /// `delta`: the feedback of a constraint applied to the output, as [`super::Kalman::shift_position`].
+    /// Coordinates without a state, and non-finite components, are left alone.
+    pub fn shift_position(&mut self, delta: [f64; 3], velocity_gain: f64) {
+        for (axis, d) in self.axes.iter_mut().zip(delta) {
+            let dv = velocity_gain * d;
+            if !(axis.live && d.is_finite()) {
+                continue;
+            }
+            for x in &mut axis.x {
+                x[0] += d;
+                if N > 1 && dv.is_finite() {
+                    x[1] += dv;
+                }
+            }
+        }
+    }
+
+    fn prepare(&mut self, dt: f64) {
+        if dt.to_bits() == self.models.dt.to_bits() {
+            return;
+        }
+        let m = &mut self.models;
+        m.dt = dt;
+        m.f = WienerProcess::<N> { q: 1.0 }.transition(dt);
+        for (qm, &q) in m.q.iter_mut().zip(&self.params.q) {
+            *qm = WienerProcess::<N> { q }.process_noise(dt);
+        }
+        m.stay = libm::exp(-dt / self.params.mode_time_s);
+        m.switch = (1.0 - m.stay) / (M - 1) as f64;
+    }
+
+    /// One coordinate's step (`advanced`: the clock moved on, the models are prepared for its `dt`); returns
+    /// its output and flag.
+    fn step_axis(&mut self, a: usize, advanced: bool, z: Option<f64>, r: f64) -> (f64, Provenance) {
+        let params = self.params;
+        let axis = &mut self.axes[a];
+        if !(advanced && axis.live) {
+            // No state to predict from.
+            let Some(z) = z else {
+                axis.gap.missing(params.gap);
+                return (f64::NAN, Provenance::Missing);
+            };
+            axis.gap.measured();
+            axis.init(z, &params.initial_variance);
+            return (z, Provenance::Measured);
+        }
+        let c = axis.mix_predict(&self.models);
+        let Some(z) = z else {
+            if axis.gap.missing(params.gap) {
+                axis.mu = c;
+                return (axis.position(), Provenance::Predicted);
+            }
+            axis.live = false;
+            return (f64::NAN, Provenance::Missing);
+        };
+        axis.gap.measured();
+        let mut nu = [0.0; M];
+        let mut s = [0.0; M];
+        let mut best = 0;
+        for j in 0..M {
+            nu[j] = z - axis.x[j][0];
+            s[j] = axis.p[j][(0, 0)] + r;
+            if nu[j] * nu[j] / s[j] < nu[best] * nu[best] / s[best] {
+                best = j;
+            }
+        }
+        let d2_best = nu[best] * nu[best] / s[best];
+        if d2_best > params.gate {
+            let (prev_nu, prev_s) = axis.rejected;
+            let dn = nu[best] - prev_nu;
+            let consistent = axis.rejections > 0 && dn * dn / (s[best] + prev_s) <= params.gate;
+            if consistent && axis.rejections >= params.max_rejections {
+                // A persistent offset: start again at the measurement.
+                axis.init(z, &params.initial_variance);
+                return (z, Provenance::Measured);
+            }
+            axis.rejections = if consistent {
+                axis.rejections.saturating_add(1)
+            } else {
+                1
+            };
+            axis.rejected = (nu[best], s[best]);
+            axis.mu = c;
+            return (axis.position(), Provenance::Rejected);
+        }
+        axis.rejections = 0;
+        // Joseph-form update of each model.
+        for j in 0..M {
+            let p = axis.p[j];
+            let ph = p.column(0).into_owned();
+            let k = ph / s[j];
+            let mut ikh = SMatrix::<f64, N, N>::identity();
+            for i in 0..N {
+                ikh[(i, 0)] -= k[i];
+            }
+            let p_new = ikh * p * ikh.transpose() + k * k.transpose() * r;
+            axis.p[j] = (p_new + p_new.transpose()) * 0.5;
+            axis.x[j] += k * nu[j];
+        }
+        // Likelihoods relative to the best model's, L_j / L_best = sqrt(S_best / S_j) exp(-(d2_j - d2_best) / 2),
+        // which neither overflows nor underflows for the best model (so the total is positive).
+        let mut w = [0.0; M];
+        let mut total = 0.0;
+        for j in 0..M {
+            w[j] = if j == best {
+                c[j]
+            } else {
+                let d2 = nu[j] * nu[j] / s[j];
+                c[j] * libm::sqrt(s[best] / s[j]) * libm::exp(-0.5 * (d2 - d2_best))
+            };
+            total += w[j];
+        }
+        axis.mu = if total > 0.0 && total.is_finite() {
+            w.map(|wj| wj / total)
+        } else {
+            c
+        };
+        (axis.position(), Provenance::Filtered)
+    }
+}
+
+impl<const N: usize, const M: usize> PointFilter for Imm<N, M> {
+    fn step(&mut self, t_ns: i64, xyz: [f64; 3], confidence: f64) -> PointSample {
+        let dt = match self.clock.tick(t_ns) {
+            Tick::Stale => return self.last,
+            Tick::Advance { dt } => Some(dt),
+            Tick::First => None,
+        };
+        if let Some(dt) = dt {
+            self.prepare(dt);
+        }
+        let conf_ok = confidence.is_finite() && confidence > 0.0;
+        let r = self.params.r / confidence;
+        let mut flag = Provenance::Measured;
+        let mut out = [f64::NAN; 3];
+        for a in 0..3 {
+            let z = Some(xyz[a]).filter(|z| conf_ok && z.is_finite());
+            let (v, f) = self.step_axis(a, dt.is_some(), z, r);
+            out[a] = v;
+            self.axis_flags[a] = f;
+            if distrust(f) > distrust(flag) {
+                flag = f;
+            }
+        }
+        self.last = PointSample { xyz: out, flag };
+        self.last
+    }
+
+    fn reset(&mut self) {
+        // The clock forgets its last timestamp but keeps the stale counter (the trait's contract).
+        self.clock.reset();
+        self.axes = [Axis::empty(); 3];
+        self.axis_flags = [Provenance::Missing; 3];
+        self.last = PointSample::MISSING;
+    }
+
+    fn stale_timestamps(&self) -> u64 {
+        self.clock.stale()
+    }
+}

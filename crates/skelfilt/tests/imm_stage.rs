@@ -1,0 +1,151 @@
+//! The `imm` stage (interacting multiple models per coordinate): the pipeline runs the filter of
+//! `skelfilt-filters` bit for bit, online as offline; it beats the single-model Kalman filter of the eval
+//! catalogue on a 50 Hz recording under the survey's jitter, and its rigid-pair feedback helps further; bad keys
+//! are errors naming the stage, the key and the point.
+
+use std::path::{Path, PathBuf};
+
+use skelfilt::Motion;
+use skelfilt::noise::{NoiseKind, NoiseParams, corrupt};
+use skelfilt::pipeline::{Pipeline, StreamLayout};
+use skelfilt_filters::kalman::{Imm, ImmParams};
+use skelfilt_filters::{PointFilter, Provenance};
+
+#[path = "common/rigid.rs"]
+mod rigid;
+
+fn data_dir() -> PathBuf {
+    std::env::var_os("SKELFILT_DATA").map_or_else(
+        || Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+        PathBuf::from,
+    )
+}
+
+fn mpjpe(a: &Motion, b: &Motion) -> f64 {
+    skelfilt::metrics::score(a, b).overall.mpjpe_mm
+}
+
+#[test]
+fn the_stage_runs_the_filter_bit_for_bit_online_and_offline() {
+    // Millimetres: the stage converts measurement_std (metres) to the data's units.
+    let (truth, _) = rigid::rigid_segments(0.0, 11);
+    let noisy = corrupt(&truth, NoiseKind::Hej, &NoiseParams::default(), 12);
+    let pipe = Pipeline::from_toml(
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nmode_time_s = 1.5\n",
+    )
+    .unwrap();
+    assert_eq!(pipe.lookahead_frames(), Some(0));
+    let out = pipe.run_offline(&noisy).unwrap().motion;
+    let params = ImmParams::<2, 2>::from_noise(58.0, [2.0, 10.0], 100.0)
+        .unwrap()
+        .with_mode_time(1.5)
+        .unwrap()
+        .with_gate(0.999)
+        .unwrap();
+    let mut filters = vec![Imm::new(params); noisy.points()];
+    let mut rejected = 0;
+    for t in 0..noisy.frames() {
+        for (j, f) in filters.iter_mut().enumerate() {
+            let z = [noisy.get(t, j, 0), noisy.get(t, j, 1), noisy.get(t, j, 2)];
+            let s = f.step(noisy.timestamps_ns()[t], z, 1.0);
+            for a in 0..3 {
+                assert_eq!(
+                    s.xyz[a].to_bits(),
+                    out.get(t, j, a).to_bits(),
+                    "frame {t} point {j}"
+                );
+                assert_eq!(
+                    f.axis_flags()[a],
+                    out.provenance()[(t * noisy.points() + j) * 3 + a]
+                );
+            }
+            rejected += f
+                .axis_flags()
+                .iter()
+                .filter(|&&p| p == Provenance::Rejected)
+                .count();
+        }
+    }
+    assert!(
+        rejected > 100,
+        "the high-error jitter is gated: {rejected} rejections"
+    );
+    let layout = StreamLayout::of(&noisy).unwrap();
+    let mut online = pipe.online(&layout).unwrap();
+    for t in 0..noisy.frames() {
+        let (values, _) = online.update(noisy.timestamps_ns()[t], noisy.frame(t), None);
+        assert_eq!(values, out.frame(t), "frame {t}");
+    }
+}
+
+const KALMAN_CV: &str =
+    "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n";
+const IMM: &str = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\n";
+
+#[test]
+fn beats_the_single_model_kalman_at_the_survey_rate_and_feedback_helps() {
+    // The tennis serve is recorded at 50 Hz, the rate of the survey's Human3.6M rows.
+    let path = data_dir().join("clean/ktk_tennis_serve.c3d");
+    let truth = skelfilt::io::read(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_units(skelfilt::Units::M);
+    let run = |config: &str, noisy: &Motion| {
+        Pipeline::from_toml(config)
+            .unwrap()
+            .run_offline(noisy)
+            .unwrap()
+            .motion
+    };
+    for (kind, seed) in [(NoiseKind::Lej, 1), (NoiseKind::Mke, 2)] {
+        let noisy = corrupt(&truth, kind, &NoiseParams::default(), seed);
+        let kalman = mpjpe(&run(KALMAN_CV, &noisy), &truth);
+        let imm = mpjpe(&run(IMM, &noisy), &truth);
+        let feedback = mpjpe(
+            &run(&format!("{IMM}constrain = {{ discover = \"1 s\" }}\n"), &noisy),
+            &truth,
+        );
+        eprintln!(
+            "{kind:?}: kalman_cv {kalman:.2} mm, imm {imm:.2} mm, imm + rigid feedback {feedback:.2} mm"
+        );
+        // Measured with these seeds: LEJ 61.35 / 49.37 / 43.17 mm, MKE 65.22 / 52.61 / 44.77 mm.
+        assert!(imm < 0.9 * kalman, "{kind:?}: imm {imm} vs kalman {kalman}");
+        assert!(feedback < imm, "{kind:?}: feedback {feedback} vs imm {imm}");
+    }
+}
+
+#[test]
+fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
+    for (config, words) in [
+        (
+            "bandwidths_hz = [5]\n",
+            &["imm", "bandwidths_hz", "two or three"][..],
+        ),
+        ("bandwidths_hz = [1, 2, 3, 4]\n", &["imm", "bandwidths_hz"][..]),
+        ("order = 3\n", &["imm", "order"][..]),
+        ("mode_time_s = 0\n", &["imm", "mode_time_s"][..]),
+        ("gate_probability = 1.5\n", &["imm", "gate_probability"][..]),
+        ("bandwidths_hz = [2, 80]\n", &["imm", "motion_bandwidth_hz"][..]),
+        ("bandwidth_hz = 2\n", &["bandwidth_hz"][..]),
+        (
+            "[stage.points.p3]\nbandwidths_hz = [1, 5, 20]\n",
+            &["imm", "p3", "bandwidths_hz", "every point"][..],
+        ),
+    ] {
+        let text = format!("[[stage]]\nkind = \"imm\"\n{config}");
+        let layout = StreamLayout::new(
+            (0..6).map(|j| format!("p{j}")).collect(),
+            100.0,
+            skelfilt::Units::M,
+        );
+        let message = match Pipeline::from_toml(&text) {
+            Err(e) => e.to_string(),
+            Ok(p) => match p.online(&layout) {
+                Err(e) => e.to_string(),
+                Ok(_) => panic!("{config}: accepted"),
+            },
+        };
+        for w in words {
+            assert!(message.contains(w), "{config}: {message}");
+        }
+    }
+}
