@@ -89,7 +89,7 @@ pub struct ServeSettings {
     /// Pipeline configuration file (TOML) run on each stream. Default: none, use `preset`.
     pub pipeline: Option<PathBuf>,
     /// Built-in pipeline preset run on each stream when `pipeline` is not given. Must be causal
-    /// (`mediapipe`, `kinect`, `kalman`). Default `"mediapipe"` (One Euro).
+    /// (`mediapipe`, `kinect`, `kalman`, `imm`). Default `"mediapipe"` (One Euro).
     pub preset: String,
     /// Nominal frame rate of the streams in Hz, for the pipeline's cutoffs and durations (timestamps drive the
     /// filters; this only sets parameters given in frames or Hz). Default 30.

@@ -51,6 +51,11 @@ pub const PRESETS: &[Preset] = &[
         summary: "robust constant-velocity Kalman filter with chi-square gating",
         toml: preset_file!("kalman"),
     },
+    Preset {
+        name: "imm",
+        summary: "interacting multiple models: a calm and an agile Kalman model per coordinate, gated",
+        toml: preset_file!("imm"),
+    },
 ];
 
 impl Preset {
