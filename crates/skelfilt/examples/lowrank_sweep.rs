@@ -6,7 +6,11 @@
 //! windows (a sliding-window stage passes measurements through until its window is full), then `scored` frames
 //! are scored against the clean recording. Corruption is the eval protocol's (`skelfilt eval`, same seeds).
 //!
-//! Usage: `cargo run --release -p skelfilt --example lowrank_sweep -- OUT.md [SCORED_FRAMES] [THREADS]`
+//! Usage: `cargo run --release -p skelfilt --example lowrank_sweep -- OUT.md [SCORED_FRAMES] [THREADS] [METHODS]`,
+//! `METHODS` a comma-separated list of the methods to run, in the order to run them (default: all, as listed in
+//! [`METHODS`]); the report lists every method, `-` for cells not run. The environment variables `SWEEP_WINDOWS`
+//! and `SWEEP_DEPTHS` (comma-separated, e.g. `240` and `1`) restrict the cells run to those windows and Hankel
+//! depths (the warm-up and scored frames stay those of the full sweep, so the cells agree with a full run's).
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -66,11 +70,58 @@ struct Cell {
     seconds: f64,
 }
 
+/// The cells to run, in order: the methods of `methods` (comma-separated; all when `None`), restricted to the
+/// windows and depths of `SWEEP_WINDOWS` and `SWEEP_DEPTHS` when set.
+fn plan(methods: Option<&str>) -> Result<Vec<Mutex<Cell>>, Box<dyn std::error::Error>> {
+    let order: Vec<&'static str> = match methods {
+        None => METHODS.iter().map(|(m, _)| *m).collect(),
+        Some(list) => list
+            .split(',')
+            .map(|name| {
+                METHODS
+                    .iter()
+                    .find(|(m, _)| *m == name.trim())
+                    .map(|(m, _)| *m)
+                    .ok_or_else(|| format!("unknown method {name:?}; known: tsvd, svt, soft_impute, rpca"))
+            })
+            .collect::<Result<_, _>>()?,
+    };
+    let only = |var: &str| -> Result<Option<Vec<usize>>, std::num::ParseIntError> {
+        std::env::var(var)
+            .ok()
+            .map(|v| v.split(',').map(|x| x.trim().parse()).collect())
+            .transpose()
+    };
+    let (only_windows, only_depths) = (only("SWEEP_WINDOWS")?, only("SWEEP_DEPTHS")?);
+    let chosen = |list: &Option<Vec<usize>>, v: usize| list.as_ref().is_none_or(|l| l.contains(&v));
+    // Windows outermost, so the cheap small windows finish first; the report is rewritten after every cell.
+    let mut cells = Vec::new();
+    for &window in WINDOWS.iter().filter(|&&w| chosen(&only_windows, w)) {
+        for &method in &order {
+            for depth in [1, HANKEL_DEPTH].into_iter().filter(|&d| chosen(&only_depths, d)) {
+                for noise in NoiseKind::SURVEY {
+                    cells.push(Mutex::new(Cell {
+                        method,
+                        window,
+                        depth,
+                        noise,
+                        mpjpe: Vec::new(),
+                        failed: 0,
+                        seconds: 0.0,
+                    }));
+                }
+            }
+        }
+    }
+    Ok(cells)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let out = args.get(1).map_or("docs/lowrank-sweep.md", String::as_str);
     let scored: usize = args.get(2).map_or(Ok(20), |s| s.parse())?;
     let threads: usize = args.get(3).map_or(Ok(2), |s| s.parse())?;
+    let cells = plan(args.get(4).map(String::as_str))?;
     let warmup = WINDOWS[WINDOWS.len() - 1];
     // The scored frames need their look-ahead (half the largest window) after them.
     let frames = warmup + scored + warmup / 2;
@@ -96,25 +147,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         recordings.push((name, m.slice_frames(0, frames)));
-    }
-    // Windows outermost, so the cheap small windows finish first; the report is rewritten after every cell.
-    let mut cells = Vec::new();
-    for &window in &WINDOWS {
-        for &(method, _) in &METHODS {
-            for depth in [1, HANKEL_DEPTH] {
-                for noise in NoiseKind::SURVEY {
-                    cells.push(Mutex::new(Cell {
-                        method,
-                        window,
-                        depth,
-                        noise,
-                        mpjpe: Vec::new(),
-                        failed: 0,
-                        seconds: 0.0,
-                    }));
-                }
-            }
-        }
     }
     let next = Mutex::new(0usize);
     let started = Instant::now();
