@@ -42,7 +42,7 @@ use nalgebra::{SMatrix, SVector};
 
 use super::linear::{KalmanParams, distrust};
 use super::models::{TransitionModel, WienerProcess};
-use super::robust::chi2_quantile;
+use super::robust::{AxisLockOut, chi2_quantile};
 use crate::{FrameClock, GapPolicy, GapState, ParamError, PointFilter, PointSample, Provenance, Tick};
 
 /// Validated parameters of an [`Imm`] filter of `M` models with `N` states per axis (order `N - 1`).
@@ -194,9 +194,7 @@ struct Axis<const N: usize, const M: usize> {
     mu: [f64; M],
     live: bool,
     gap: GapState,
-    rejections: u32,
-    // Innovation and its variance of the last rejected measurement (lock-out guard).
-    rejected: (f64, f64),
+    lock: AxisLockOut,
 }
 
 impl<const N: usize, const M: usize> Axis<N, M> {
@@ -207,8 +205,7 @@ impl<const N: usize, const M: usize> Axis<N, M> {
             mu: [0.0; M],
             live: false,
             gap: GapState::new(),
-            rejections: 0,
-            rejected: (0.0, 0.0),
+            lock: AxisLockOut::default(),
         }
     }
 
@@ -220,7 +217,7 @@ impl<const N: usize, const M: usize> Axis<N, M> {
         }
         self.mu = [1.0 / M as f64; M];
         self.live = true;
-        self.rejections = 0;
+        self.lock.clear();
     }
 
     /// The combined position `sum_j mu_j x_j[0]`.
@@ -439,24 +436,17 @@ impl<const N: usize, const M: usize> Imm<N, M> {
         }
         let d2_best = nu[best] * nu[best] / s[best];
         if d2_best > params.gate {
-            let (prev_nu, prev_s) = axis.rejected;
-            let dn = nu[best] - prev_nu;
-            let consistent = axis.rejections > 0 && dn * dn / (s[best] + prev_s) <= params.gate;
-            if consistent && axis.rejections >= params.max_rejections {
+            let consistent = axis.lock.continues(nu[best], s[best], params.gate);
+            if consistent && axis.lock.run() >= params.max_rejections {
                 // A persistent offset: start again at the measurement.
                 axis.init(z, &params.initial_variance);
                 return (z, Provenance::Measured);
             }
-            axis.rejections = if consistent {
-                axis.rejections.saturating_add(1)
-            } else {
-                1
-            };
-            axis.rejected = (nu[best], s[best]);
+            axis.lock.record(nu[best], s[best], consistent);
             axis.mu = c;
             return (axis.position(), Provenance::Rejected);
         }
-        axis.rejections = 0;
+        axis.lock.clear();
         // Joseph-form update of each model.
         for j in 0..M {
             let p = axis.p[j];

@@ -4,7 +4,7 @@ use nalgebra::{SMatrix, SVector};
 
 use super::adaptive::{AdaptiveNoise, NoiseEstimate};
 use super::models::{ObservationModel, PositionObservation, TransitionModel, WienerProcess};
-use super::robust::RobustParams;
+use super::robust::{AxisLockOut, RobustParams};
 use crate::{FrameClock, GapPolicy, GapState, ParamError, PointFilter, PointSample, Provenance, Tick};
 
 /// Validated parameters of a [`Kalman`] filter: the two models, the initial uncertainty, the gap policy and the
@@ -409,9 +409,8 @@ pub struct Kalman<const N: usize, T = WienerProcess<N>, O = PositionObservation>
     // Innovation and its variance of the last rejected point (consistency check of the lock-out guard).
     rejected_nu: [f64; 3],
     rejected_s: f64,
-    // Per-coordinate lock-out guard: run length, last rejected innovation and its variance, per axis.
-    axis_rejections: [u32; 3],
-    axis_rejected: [(f64, f64); 3],
+    // Per-coordinate lock-out guard, per axis.
+    axis_lock: [AxisLockOut; 3],
     last: PointSample,
     axis_flags: [Provenance; 3],
     // Transition and noise of the last distinct dt (a fixed frame rate computes them once).
@@ -457,8 +456,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
             rejections: 0,
             rejected_nu: [0.0; 3],
             rejected_s: 0.0,
-            axis_rejections: [0; 3],
-            axis_rejected: [(0.0, 0.0); 3],
+            axis_lock: [AxisLockOut::default(); 3],
             last: PointSample::MISSING,
             axis_flags: [Provenance::Missing; 3],
             cached_dt: f64::NAN,
@@ -601,7 +599,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
         self.shared = true;
         self.initialised = true;
         self.rejections = 0;
-        self.axis_rejections = [0; 3];
+        self.axis_lock.iter_mut().for_each(AxisLockOut::clear);
         self.axis_gap = [0; 3];
     }
 
@@ -749,23 +747,16 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
                 for a in 0..3 {
                     if !blamed[a] {
                         if seen[a] {
-                            self.axis_rejections[a] = 0;
+                            self.axis_lock[a].clear();
                         }
                         continue;
                     }
-                    let (prev_nu, prev_s) = self.axis_rejected[a];
-                    let dn = nu[a] - prev_nu;
-                    let consistent = self.axis_rejections[a] > 0 && dn * dn / (s[a] + prev_s) <= gate;
-                    if consistent && complete && self.axis_rejections[a] >= robust.max_rejections() {
+                    let consistent = self.axis_lock[a].continues(nu[a], s[a], gate);
+                    if consistent && complete && self.axis_lock[a].run() >= robust.max_rejections() {
                         // A persistent offset on this axis: re-initialise, as the point gate does.
                         return self.emit_init(z);
                     }
-                    self.axis_rejections[a] = if consistent {
-                        self.axis_rejections[a].saturating_add(1)
-                    } else {
-                        1
-                    };
-                    self.axis_rejected[a] = (nu[a], s[a]);
+                    self.axis_lock[a].record(nu[a], s[a], consistent);
                     use_axis[a] = false;
                     rejected[a] = true;
                 }
@@ -793,7 +784,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> Kalman<N, T,
                 rejected = seen;
             } else {
                 self.rejections = 0;
-                self.axis_rejections = [0; 3];
+                self.axis_lock.iter_mut().for_each(AxisLockOut::clear);
                 if let Some(k) = robust.huber_threshold()
                     && !robust.is_per_coordinate()
                 {
@@ -899,7 +890,7 @@ impl<const N: usize, T: TransitionModel<N>, O: ObservationModel<N>> PointFilter 
         self.gap = GapState::new();
         self.axis_gap = [0; 3];
         self.rejections = 0;
-        self.axis_rejections = [0; 3];
+        self.axis_lock.iter_mut().for_each(AxisLockOut::clear);
         self.last = PointSample::MISSING;
         self.axis_flags = [Provenance::Missing; 3];
         if let Some(noise) = &mut self.noise {

@@ -264,3 +264,37 @@ pub fn chi2_quantile(dof: u32, p: f64) -> f64 {
     }
     x
 }
+
+/// The per-coordinate lock-out guard (see the module docs): the run of consistent rejections of one coordinate
+/// and its last rejected innovation with that innovation's variance. Shared by [`super::Kalman`]'s
+/// per-coordinate mode and [`super::Imm`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct AxisLockOut {
+    run: u32,
+    last: (f64, f64),
+}
+
+impl AxisLockOut {
+    /// Whether rejecting innovation `nu` (variance `s`) continues the run: a run is under way and `nu` agrees
+    /// with the last rejected innovation, `|nu - nu_last|^2 / (s + s_last) <= gate`.
+    pub(crate) fn continues(&self, nu: f64, s: f64, gate: f64) -> bool {
+        let dn = nu - self.last.0;
+        self.run > 0 && dn * dn / (s + self.last.1) <= gate
+    }
+
+    /// Consistent rejections so far.
+    pub(crate) const fn run(&self) -> u32 {
+        self.run
+    }
+
+    /// Records the rejection of `nu` (variance `s`): the run grows when it `continues`, else restarts at 1.
+    pub(crate) fn record(&mut self, nu: f64, s: f64, continues: bool) {
+        self.run = if continues { self.run.saturating_add(1) } else { 1 };
+        self.last = (nu, s);
+    }
+
+    /// Ends the run (an accepted measurement or a re-initialisation).
+    pub(crate) fn clear(&mut self) {
+        self.run = 0;
+    }
+}
