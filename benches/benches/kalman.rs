@@ -1,7 +1,8 @@
 //! Per-frame cost of the linear Kalman family as point banks for 17, 31 and 64 points: order 0, 1 (constant
 //! velocity), 2 (constant acceleration), robust order 1 (gate + Huber), order 1 with adaptive measurement
 //! noise, fixed-lag order 1 (lag 10), the interacting multiple model filter (order 1, two models, gated: `imm2`;
-//! three models: `imm3`); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
+//! three models: `imm3`; with the outlier mixture: `imm2_outliers`; its fixed-lag smoother, lag 20:
+//! `imm2_fixed_lag20`); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
 //! 17-joint frame; plus the offline RTS smoother and `tune` over a 1000-frame point. Goal: order-1 bank under
 //! 2 microseconds per 17-point frame.
 //!
@@ -12,8 +13,8 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
 use skelfilt_filters::kalman::{
-    AdaptiveNoise, DeParams, FixedLag, Imm, ImmParams, Kalman, KalmanDe, KalmanParams, RobustParams,
-    TuneOptions, rts_smooth, tune,
+    AdaptiveNoise, DeParams, FixedLag, Imm, ImmFixedLag, ImmParams, Kalman, KalmanDe, KalmanParams,
+    RobustParams, TuneOptions, rts_smooth, tune,
 };
 use skelfilt_filters::{PointBank, PointFilter, Provenance, VecPointBank};
 
@@ -67,6 +68,13 @@ fn banks(c: &mut Criterion) {
     let imm3 = ImmParams::<2, 3>::from_noise(0.005, [1.0, 4.0, 16.0], 100.0).expect("valid");
     bench_bank(c, "imm2_order1", &Imm::new(imm2));
     bench_bank(c, "imm3_order1", &Imm::new(imm3));
+    let mixed = imm2.with_outliers(0.02, 0.025).expect("valid");
+    bench_bank(c, "imm2_outliers_order1", &Imm::new(mixed));
+    bench_bank(
+        c,
+        "imm2_fixed_lag20_order1",
+        &ImmFixedLag::<2, 2, 31>::new(imm2, 20).expect("valid"),
+    );
 }
 
 fn offline(c: &mut Criterion) {

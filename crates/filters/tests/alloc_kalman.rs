@@ -5,7 +5,9 @@
 //!
 //! Only allocations made by the test's own thread are counted (the test harness may allocate on its thread).
 
-use skelfilt_filters::kalman::{AdaptiveNoise, FixedLag, Imm, ImmParams, Kalman, KalmanParams, RobustParams};
+use skelfilt_filters::kalman::{
+    AdaptiveNoise, FixedLag, Imm, ImmFixedLag, ImmParams, Kalman, KalmanParams, RobustParams,
+};
 use skelfilt_filters::{GapPolicy, PointBank, PointFilter, Provenance, VecPointBank};
 
 mod common;
@@ -61,7 +63,7 @@ fn stepping_kalman_observers_does_not_allocate() {
     let gap = GapPolicy::new(10);
     let robust = RobustParams::new(0.9999).unwrap();
     let adaptive = AdaptiveNoise::default();
-    let cases: [(&str, (usize, [usize; 6])); 10] = [
+    let cases: [(&str, (usize, [usize; 6])); 8] = [
         (
             "order 0",
             count(&Kalman::new(KalmanParams::<1>::new(q, r).unwrap().with_gap(gap))),
@@ -109,24 +111,6 @@ fn stepping_kalman_observers_does_not_allocate() {
             )),
         ),
         (
-            "gated IMM order 1, two models",
-            count(&Imm::new(
-                ImmParams::<2, 2>::new([q / 100.0, q], r)
-                    .unwrap()
-                    .with_gap(gap)
-                    .with_gate(0.999)
-                    .unwrap(),
-            )),
-        ),
-        (
-            "IMM order 2, three models",
-            count(&Imm::new(
-                ImmParams::<3, 3>::new([q / 100.0, q, 100.0 * q], r)
-                    .unwrap()
-                    .with_gap(gap),
-            )),
-        ),
-        (
             "fixed-lag robust order 2, lag 3",
             count(&FixedLag::<3, 3>::new(
                 KalmanParams::<3>::new(q, r)
@@ -136,7 +120,17 @@ fn stepping_kalman_observers_does_not_allocate() {
             )),
         ),
     ];
-    for (name, (allocations, kinds)) in cases {
+    check(&cases);
+    // Sanity: the counter does count.
+    let before = allocations();
+    let v = std::hint::black_box(vec![1u8; 16]);
+    assert!(allocations() > before);
+    drop(v);
+}
+
+/// Asserts that no case allocated and that each went through missing and predicted outputs.
+fn check(cases: &[(&str, (usize, [usize; 6]))]) {
+    for &(name, (allocations, kinds)) in cases {
         assert_eq!(
             allocations, 0,
             "{name}: {allocations} allocations in {FRAMES} frames"
@@ -151,9 +145,58 @@ fn stepping_kalman_observers_does_not_allocate() {
             "{name}: {kinds:?}"
         );
     }
-    // Sanity: the counter does count.
-    let before = allocations();
-    let v = std::hint::black_box(vec![1u8; 16]);
-    assert!(allocations() > before);
-    drop(v);
+}
+
+#[test]
+fn stepping_imm_observers_does_not_allocate() {
+    let q = 1.0e5;
+    let r = 4.0;
+    let gap = GapPolicy::new(10);
+    let cases: [(&str, (usize, [usize; 6])); 4] = [
+        (
+            "gated IMM order 1, two models",
+            count(&Imm::new(
+                ImmParams::<2, 2>::new([q / 100.0, q], r)
+                    .unwrap()
+                    .with_gap(gap)
+                    .with_gate(0.999)
+                    .unwrap(),
+            )),
+        ),
+        (
+            "IMM with outlier mixture",
+            count(&Imm::new(
+                ImmParams::<2, 2>::new([q / 100.0, q], r)
+                    .unwrap()
+                    .with_gap(gap)
+                    .with_gate(0.999)
+                    .unwrap()
+                    .with_outliers(0.02, 5.0 * r.sqrt())
+                    .unwrap(),
+            )),
+        ),
+        (
+            "IMM fixed-lag smoother, lag 20",
+            count(
+                &ImmFixedLag::<2, 2, 31>::new(
+                    ImmParams::<2, 2>::new([q / 100.0, q], r)
+                        .unwrap()
+                        .with_gap(gap)
+                        .with_gate(0.999)
+                        .unwrap(),
+                    20,
+                )
+                .unwrap(),
+            ),
+        ),
+        (
+            "IMM order 2, three models",
+            count(&Imm::new(
+                ImmParams::<3, 3>::new([q / 100.0, q, 100.0 * q], r)
+                    .unwrap()
+                    .with_gap(gap),
+            )),
+        ),
+    ];
+    check(&cases);
 }

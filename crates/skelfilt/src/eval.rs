@@ -529,6 +529,27 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\n\
          constrain = { discover = \"1 s\" }\n",
     ),
+    // The IMM with the outlier mixture (2 % of coordinates from a component 5 times wider: the update of a
+    // moderate outlier the gate lets through is discounted) and a light feedback (10 % of the projection; the
+    // full feedback was 0.6 mm worse under LEJ, the projected output does most of the good).
+    (
+        "imm_mix+rigid_feedback",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\noutlier_probability = 0.02\n\
+         constrain = { discover = \"1 s\", feedback = 0.1 }\n",
+    ),
+    // The IMM fixed-lag smoother (RTS backward pass over the IMM's moment-matched estimates, 20 frames), then
+    // the online rigid-pair projection; and the same with the outlier mixture.
+    (
+        "imm_lag20+rigid",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
+    ),
+    (
+        "imm_mix_lag20+rigid",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n\
+         outlier_probability = 0.02\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
+    ),
     (
         "fixed_lag20+rigid",
         "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\

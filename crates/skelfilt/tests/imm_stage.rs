@@ -1,14 +1,15 @@
 //! The `imm` stage (interacting multiple models per coordinate): the pipeline runs the filter of
 //! `skelfilt-filters` bit for bit, online as offline; it beats the single-model Kalman filter of the eval
-//! catalogue on a 50 Hz recording under the survey's jitter, and its rigid-pair feedback helps further; bad keys
-//! are errors naming the stage, the key and the point.
+//! catalogue on a 50 Hz recording under the survey's jitter, and its rigid-pair feedback helps further; with
+//! `lag` it is the fixed-lag smoother, bit for bit, and beats the Kalman fixed-lag smoother; the outlier keys
+//! reach the filter; bad keys are errors naming the stage, the key and the point.
 
 use std::path::{Path, PathBuf};
 
 use skelfilt::Motion;
 use skelfilt::noise::{NoiseKind, NoiseParams, corrupt};
 use skelfilt::pipeline::{Pipeline, StreamLayout};
-use skelfilt_filters::kalman::{Imm, ImmParams};
+use skelfilt_filters::kalman::{Imm, ImmFixedLag, ImmParams};
 use skelfilt_filters::{PointFilter, Provenance};
 
 #[path = "common/rigid.rs"]
@@ -126,6 +127,17 @@ fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
         ("gate_probability = 1.5\n", &["imm", "gate_probability"][..]),
         ("bandwidths_hz = [2, 80]\n", &["imm", "motion_bandwidth_hz"][..]),
         ("bandwidth_hz = 2\n", &["bandwidth_hz"][..]),
+        ("lag = 31\n", &["imm", "lag"][..]),
+        ("outlier_probability = 0.7\n", &["imm", "outlier_probability"][..]),
+        (
+            "outlier_probability = 0.1\noutlier_std = -1\n",
+            &["imm", "outlier_std"][..],
+        ),
+        ("lag = 10\nconstrain = {}\n", &["imm", "constrain", "bones"][..]),
+        (
+            "lag = 10\n[stage.points.p2]\nlag = 5\n",
+            &["imm", "p2", "lag", "every point"][..],
+        ),
         (
             "[stage.points.p3]\nbandwidths_hz = [1, 5, 20]\n",
             &["imm", "p3", "bandwidths_hz", "every point"][..],
@@ -146,6 +158,107 @@ fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
         };
         for w in words {
             assert!(message.contains(w), "{config}: {message}");
+        }
+    }
+}
+
+const IMM_LAG: &str = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 12\n\
+     outlier_probability = 0.02\n";
+
+#[test]
+fn with_a_lag_the_stage_runs_the_fixed_lag_smoother_bit_for_bit() {
+    let (truth, _) = rigid::rigid_segments(0.0, 11);
+    let noisy = corrupt(&truth, NoiseKind::Hej, &NoiseParams::default(), 13);
+    let pipe = Pipeline::from_toml(IMM_LAG).unwrap();
+    assert_eq!(pipe.lookahead_frames(), Some(12));
+    let out = pipe.run_offline(&noisy).unwrap().motion;
+    // Millimetres: measurement_std and the outlier std (5 x measurement_std by default) in the data's units.
+    let params = ImmParams::<2, 2>::from_noise(58.0, [2.0, 10.0], 100.0)
+        .unwrap()
+        .with_gate(0.999)
+        .unwrap()
+        .with_outliers(0.02, 5.0 * 0.058 / 0.001)
+        .unwrap();
+    let mut filters = vec![ImmFixedLag::<2, 2, 31>::new(params, 12).unwrap(); noisy.points()];
+    let frames = noisy.frames();
+    let step_ns = noisy.timestamps_ns()[1] - noisy.timestamps_ns()[0];
+    let mut compared = 0;
+    // Offline, the stage is stepped 12 missing frames past the end so the last frames get their output.
+    for s in 0..frames + 12 {
+        for (j, f) in filters.iter_mut().enumerate() {
+            let (t_ns, z) = if s < frames {
+                (
+                    noisy.timestamps_ns()[s],
+                    [noisy.get(s, j, 0), noisy.get(s, j, 1), noisy.get(s, j, 2)],
+                )
+            } else {
+                (
+                    noisy.timestamps_ns()[frames - 1] + step_ns * i64::try_from(s + 1 - frames).unwrap(),
+                    [f64::NAN; 3],
+                )
+            };
+            let r = f.step(t_ns, z, 1.0);
+            if s < 12 {
+                continue;
+            }
+            let t = s - 12;
+            for a in 0..3 {
+                assert_eq!(
+                    r.xyz[a].to_bits(),
+                    out.get(t, j, a).to_bits(),
+                    "frame {t} point {j}"
+                );
+            }
+            compared += 1;
+        }
+    }
+    assert_eq!(compared, frames * noisy.points());
+    let layout = StreamLayout::of(&noisy).unwrap();
+    let mut online = pipe.online(&layout).unwrap();
+    let mut emitted = 0;
+    for t in 0..frames {
+        let (values, _) = online.update(noisy.timestamps_ns()[t], noisy.frame(t), None);
+        if t >= 12 {
+            assert_eq!(values, out.frame(t - 12), "frame {t}");
+            emitted += 1;
+        }
+    }
+    assert_eq!(emitted, frames - 12);
+}
+
+#[test]
+fn the_smoother_beats_the_kalman_fixed_lag_smoother_at_the_survey_rate() {
+    let path = data_dir().join("clean/ktk_tennis_serve.c3d");
+    let truth = skelfilt::io::read(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_units(skelfilt::Units::M);
+    let run = |config: &str, noisy: &Motion| {
+        Pipeline::from_toml(config)
+            .unwrap()
+            .run_offline(noisy)
+            .unwrap()
+            .motion
+    };
+    let fixed_lag = "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\n\
+                     bandwidth_hz = 8\ngate_probability = 0.999\nper_coordinate = true\n";
+    let imm = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n";
+    for (kind, seed) in [(NoiseKind::Lej, 3), (NoiseKind::Hej, 4)] {
+        let noisy = corrupt(&truth, kind, &NoiseParams::default(), seed);
+        let kalman = mpjpe(&run(fixed_lag, &noisy), &truth);
+        let plain = mpjpe(&run(imm, &noisy), &truth);
+        let mixed = mpjpe(
+            &run(&format!("{imm}outlier_probability = 0.02\n"), &noisy),
+            &truth,
+        );
+        eprintln!(
+            "{kind:?}: fixed_lag {kalman:.2} mm, imm lag 20 {plain:.2} mm, with outliers {mixed:.2} mm"
+        );
+        // Measured with these seeds: LEJ 35.36 / 27.63 / 27.85 mm, HEJ 46.50 / 42.40 / 32.66 mm.
+        if kind == NoiseKind::Lej {
+            assert!(plain < 0.9 * kalman, "LEJ: imm {plain} vs fixed_lag {kalman}");
+        } else {
+            assert!(plain < kalman, "HEJ: imm {plain} vs fixed_lag {kalman}");
+            assert!(mixed < 0.85 * plain, "HEJ: with outliers {mixed} vs {plain}");
         }
     }
 }

@@ -25,6 +25,10 @@ lag = 4
 kind = "imm"
 bandwidths_hz = [1, 4, 16]
 [[stage]]
+kind = "imm"
+lag = 6
+outlier_probability = 0.05
+[[stage]]
 kind = "one_euro"
 beta = 0.3
 [[stage]]

@@ -31,6 +31,27 @@
 //! `|nu_k - nu_(k-1)|^2 / (S_k + S_(k-1)) <= chi2_1(p)` (those of the model with the smallest distance), and
 //! after `max_rejections` of them the next consistent failure re-initialises the coordinate at the measurement.
 //!
+//! **Outliers** ([`ImmParams::with_outliers`]): with an outlier probability `eps`, a coordinate's measurement
+//! noise is the mixture `(1 - eps) N(0, r) + eps N(0, r_out)` (a wide component for the samples a pose
+//! estimator gets wrong). Each model's update is then the moment-matched mixture of its two Kalman updates,
+//! weighted by the posterior probability that the measurement is an inlier, and its mode likelihood is the
+//! mixture's, so a moderate outlier the gate lets through moves the estimate little and does not switch the
+//! modes (the Gaussian-mixture measurement update of Sorenson & Alspach 1971, "Recursive Bayesian estimation
+//! using Gaussian sums", Automatica 7(4), with two components collapsed to one):
+//!
+//! ```text
+//! S_j = P_j[0][0] + r,  So_j = P_j[0][0] + r_out
+//! a_j = (1 - eps) N(nu_j; 0, S_j),  b_j = eps N(nu_j; 0, So_j),  beta_j = a_j / (a_j + b_j)
+//! x_j = beta_j x_j(r) + (1 - beta_j) x_j(r_out)
+//! P_j = beta_j P_j(r) + (1 - beta_j) P_j(r_out) + beta_j (1 - beta_j) d d',  d = x_j(r) - x_j(r_out)
+//! mu_j = c_j (a_j + b_j) / sum_k c_k (a_k + b_k)
+//! ```
+//!
+//! where `x_j(r)`, `P_j(r)` is the Joseph-form update above with measurement variance `r`. On the shared
+//! recordings under the survey's high-error jitter (10 % of coordinates off by up to 500 mm), `eps = 0.02`
+//! with `r_out = (5 sqrt(r))^2` took 2.6 mm off the IMM fixed-lag smoother's error for 0.2 mm more under
+//! the low-error jitter.
+//!
 //! Each coordinate has its own modes (x, y and z of a joint need not be fast at the same time): on the shared
 //! recordings under the survey's low-error jitter this was 4 % better than one mode per point.
 //!
@@ -56,6 +77,8 @@ pub struct ImmParams<const N: usize, const M: usize> {
     gate: f64,
     max_rejections: u32,
     gap: GapPolicy,
+    // (probability, variance) of the outlier component of the measurement noise.
+    outliers: Option<(f64, f64)>,
 }
 
 impl<const N: usize, const M: usize> ImmParams<N, M> {
@@ -92,6 +115,7 @@ impl<const N: usize, const M: usize> ImmParams<N, M> {
             gate: f64::INFINITY,
             max_rejections: Self::DEFAULT_MAX_REJECTIONS,
             gap: GapPolicy::DEFAULT,
+            outliers: None,
         })
     }
 
@@ -154,6 +178,22 @@ impl<const N: usize, const M: usize> ImmParams<N, M> {
         }
     }
 
+    /// Outlier-tolerant updates: the measurement noise of a coordinate is a mixture, with probability
+    /// `1 - probability` the nominal `N(0, r)` and with `probability` a wide `N(0, outlier_std^2)` (see the
+    /// [module docs](self), "Outliers"). `probability = 0` turns it off.
+    ///
+    /// # Errors
+    /// [`ParamError::OutOfRange`] if `probability` is not in `[0, 0.5]`; [`ParamError::NotPositive`] if
+    /// `outlier_std` is not finite and positive.
+    pub fn with_outliers(self, probability: f64, outlier_std: f64) -> Result<Self, ParamError> {
+        let p = ParamError::check_range("outlier_probability", probability, 0.0, 0.5)?;
+        let s = ParamError::check_positive("outlier_std", outlier_std)?;
+        Ok(Self {
+            outliers: (p > 0.0).then_some((p, s * s)),
+            ..self
+        })
+    }
+
     /// Replaces the gap policy.
     #[must_use]
     pub fn with_gap(self, gap: GapPolicy) -> Self {
@@ -183,6 +223,11 @@ impl<const N: usize, const M: usize> ImmParams<N, M> {
     /// The gap policy.
     pub const fn gap(&self) -> GapPolicy {
         self.gap
+    }
+
+    /// The outlier probability and the outlier component's variance, if outlier-tolerant.
+    pub const fn outliers(&self) -> Option<(f64, f64)> {
+        self.outliers
     }
 }
 
@@ -255,6 +300,23 @@ impl<const N: usize, const M: usize> Axis<N, M> {
         }
         c
     }
+}
+
+/// The Joseph-form update of a state `x`, `P` by a position innovation `nu` of variance `s = P[0][0] + r`.
+#[inline]
+fn joseph_update<const N: usize>(
+    x: &SVector<f64, N>,
+    p: &SMatrix<f64, N, N>,
+    nu: f64,
+    r: f64,
+    s: f64,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    let k = p.column(0).into_owned() / s;
+    let mut ikh = SMatrix::<f64, N, N>::identity();
+    for i in 0..N {
+        ikh[(i, 0)] -= k[i];
+    }
+    (x + k * nu, ikh * p * ikh.transpose() + k * k.transpose() * r)
 }
 
 /// Transition, process noises and Markov matrix of the last distinct `dt`.
@@ -385,6 +447,49 @@ impl<const N: usize, const M: usize> Imm<N, M> {
         }
     }
 
+    /// The combined (moment-matched) state and covariance of coordinate `axis`, `None` without a state:
+    ///
+    /// ```text
+    /// x = sum_j mu_j x_j,   P = sum_j mu_j (P_j + (x_j - x)(x_j - x)')
+    /// ```
+    pub(crate) fn combined(&self, axis: usize) -> Option<(SVector<f64, N>, SMatrix<f64, N, N>)> {
+        let a = &self.axes[axis];
+        if !a.live {
+            return None;
+        }
+        let mut x = SVector::<f64, N>::zeros();
+        for (xj, mu) in a.x.iter().zip(&a.mu) {
+            x += xj * *mu;
+        }
+        let mut p = SMatrix::<f64, N, N>::zeros();
+        for ((xj, pj), mu) in a.x.iter().zip(&a.p).zip(&a.mu) {
+            let d = xj - x;
+            p += (pj + d * d.transpose()) * *mu;
+        }
+        Some((x, p))
+    }
+
+    /// The transition of the last step (prepared for its `dt`).
+    pub(crate) const fn last_transition(&self) -> &SMatrix<f64, N, N> {
+        &self.models.f
+    }
+
+    /// The combined prediction covariance of the last step from a combined estimate `p` with mode
+    /// probabilities `mu`: mixing regroups the mixture, so with a transition shared by the models it is
+    ///
+    /// ```text
+    /// P_pred = F P F' + sum_j c_j Q_j,   c_j = sum_i pi_ij mu_i
+    /// ```
+    pub(crate) fn predicted_covariance(&self, p: &SMatrix<f64, N, N>, mu: &[f64; M]) -> SMatrix<f64, N, N> {
+        let m = &self.models;
+        let mut pp = m.f * p * m.f.transpose();
+        for j in 0..M {
+            let cj: f64 = (0..M).map(|i| m.pi(i, j) * mu[i]).sum();
+            pp += m.q[j] * cj;
+        }
+        (pp + pp.transpose()) * 0.5
+    }
+
     fn prepare(&mut self, dt: f64) {
         if dt.to_bits() == self.models.dt.to_bits() {
             return;
@@ -447,18 +552,40 @@ impl<const N: usize, const M: usize> Imm<N, M> {
             return (axis.position(), Provenance::Rejected);
         }
         axis.lock.clear();
+        if let Some((eps, r_out)) = params.outliers {
+            let mut w = [0.0; M];
+            for j in 0..M {
+                let p = axis.p[j];
+                let s_out = p[(0, 0)] + r_out;
+                let inlier = (1.0 - eps) / libm::sqrt(s[j]) * libm::exp(-0.5 * nu[j] * nu[j] / s[j]);
+                let outlier = eps / libm::sqrt(s_out) * libm::exp(-0.5 * nu[j] * nu[j] / s_out);
+                let likelihood = inlier + outlier;
+                let beta = if likelihood > 0.0 {
+                    inlier / likelihood
+                } else {
+                    0.0
+                };
+                let (x_in, p_in) = joseph_update(&axis.x[j], &p, nu[j], r, s[j]);
+                let (x_out, p_out) = joseph_update(&axis.x[j], &p, nu[j], r_out, s_out);
+                let dx = x_in - x_out;
+                let p_new = p_in * beta + p_out * (1.0 - beta) + dx * dx.transpose() * (beta * (1.0 - beta));
+                axis.x[j] = x_in * beta + x_out * (1.0 - beta);
+                axis.p[j] = (p_new + p_new.transpose()) * 0.5;
+                w[j] = c[j] * likelihood;
+            }
+            let total: f64 = w.iter().sum();
+            axis.mu = if total > 0.0 && total.is_finite() {
+                w.map(|wj| wj / total)
+            } else {
+                c
+            };
+            return (axis.position(), Provenance::Filtered);
+        }
         // Joseph-form update of each model.
         for j in 0..M {
-            let p = axis.p[j];
-            let ph = p.column(0).into_owned();
-            let k = ph / s[j];
-            let mut ikh = SMatrix::<f64, N, N>::identity();
-            for i in 0..N {
-                ikh[(i, 0)] -= k[i];
-            }
-            let p_new = ikh * p * ikh.transpose() + k * k.transpose() * r;
-            axis.p[j] = (p_new + p_new.transpose()) * 0.5;
-            axis.x[j] += k * nu[j];
+            let (x, p) = joseph_update(&axis.x[j], &axis.p[j], nu[j], r, s[j]);
+            axis.x[j] = x;
+            axis.p[j] = (p + p.transpose()) * 0.5;
         }
         // Likelihoods relative to the best model's, L_j / L_best = sqrt(S_best / S_j) exp(-(d2_j - d2_best) / 2),
         // which neither overflows nor underflows for the best model (so the total is positive).

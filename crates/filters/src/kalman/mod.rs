@@ -15,7 +15,7 @@
 //! * [`rts_smooth`] (offline, `alloc`) and [`FixedLag`] (online, look-ahead `L` frames): RTS smoothing
 //!   (module [`rts`]).
 //! * [`Imm`]: interacting multiple models, per coordinate a calm and an agile kinematic filter mixed by a
-//!   Markov chain (Blom & Bar-Shalom 1988; module [`imm`]).
+//!   Markov chain (Blom & Bar-Shalom 1988; module [`imm`]), and [`ImmFixedLag`], its online fixed-lag smoother.
 //! * [`KalmanDe`] (`alloc`): a bank of filters whose outputs are corrected towards bone lengths by
 //!   differential evolution with feedback (Das et al.), the survey's hybrid comparison method.
 //!
@@ -27,6 +27,7 @@ mod de;
 pub mod ekf;
 mod fixed_lag;
 pub mod imm;
+pub mod imm_fixed_lag;
 mod linear;
 mod models;
 pub mod robust;
@@ -44,6 +45,7 @@ pub use ekf::{
 };
 pub use fixed_lag::FixedLag;
 pub use imm::{Imm, ImmCv2, ImmParams};
+pub use imm_fixed_lag::ImmFixedLag;
 pub use linear::{Kalman, KalmanParams};
 pub use models::{ObservationModel, PositionObservation, TransitionModel, WienerProcess};
 pub use robust::{RobustParams, chi2_quantile};

@@ -10,8 +10,8 @@
 
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::kalman::{
-    AdaptiveNoise, DeParams, FixedLag, Imm, ImmParams, Kalman, KalmanDe, KalmanParams, RobustParams,
-    rts_smooth,
+    AdaptiveNoise, DeParams, FixedLag, Imm, ImmFixedLag, ImmParams, Kalman, KalmanDe, KalmanParams,
+    RobustParams, rts_smooth,
 };
 use skelfilt_filters::{
     ButterworthParams, ButterworthSos, DistanceMode, Ema, EmaParams, GapPolicy, Hampel, HampelParams, Holt,
@@ -251,6 +251,7 @@ impl StageConfig {
     pub const fn lookahead_frames(&self) -> usize {
         match self {
             Self::FixedLag(c) => c.lag,
+            Self::Imm(c) => c.lag,
             #[cfg(feature = "lowrank")]
             Self::Svt(_)
             | Self::SoftImpute(_)
@@ -884,7 +885,23 @@ pub struct ImmConfig {
     /// Rigid-pair constraint fed back into the models' states after every update, as `kalman`'s
     /// (`constrain = {}` for the defaults; see [`KalmanConstraintConfig`]).
     pub constrain: Option<KalmanConstraintConfig>,
+    /// Prior probability that a coordinate's measurement is an outlier, in `[0, 0.5]` (0, off): the measurement
+    /// noise becomes a two-component mixture and each model's update is weighted by the posterior probability
+    /// that the measurement is an inlier (see [`ImmParams::with_outliers`]).
+    pub outlier_probability: f64,
+    /// Standard deviation of the outlier component, metres (default 5 `measurement_std`).
+    pub outlier_std: Option<f64>,
+    /// Frames of look-ahead: 0 (the causal filter, default) or 1 to [`MAX_IMM_LAG`], the fixed-lag smoother
+    /// ([`skelfilt_filters::kalman::ImmFixedLag`]): each output is the smoothed estimate of the frame `lag`
+    /// frames earlier, as `fixed_lag`'s.
+    pub lag: usize,
 }
+
+/// The longest look-ahead of an `imm` stage, frames.
+pub const MAX_IMM_LAG: usize = 30;
+
+/// The window of an `imm` stage's fixed-lag smoother: the lag plus the newest step.
+const IMM_WINDOW: usize = MAX_IMM_LAG + 1;
 
 impl Default for ImmConfig {
     fn default() -> Self {
@@ -898,8 +915,16 @@ impl Default for ImmConfig {
             max_rejections: ImmParams::<2, 2>::DEFAULT_MAX_REJECTIONS,
             max_gap: None,
             constrain: None,
+            outlier_probability: 0.0,
+            outlier_std: None,
+            lag: 0,
         }
     }
+}
+
+impl ImmConfig {
+    /// The default `outlier_std` over `measurement_std`.
+    pub const OUTLIER_STD_RATIO: f64 = 5.0;
 }
 
 /// The IMM parameters of state size `N` with `M` models for a config, in the data's units.
@@ -913,6 +938,14 @@ fn imm_params<const N: usize, const M: usize>(
         .with_mode_time(c.mode_time_s)?
         .with_max_rejections(c.max_rejections)
         .with_gap(gap_policy(c.max_gap, ctx));
+    let params = if c.outlier_probability > 0.0 {
+        let outlier_std = c
+            .outlier_std
+            .unwrap_or(ImmConfig::OUTLIER_STD_RATIO * c.measurement_std);
+        params.with_outliers(c.outlier_probability, ctx.length(outlier_std))?
+    } else {
+        params
+    };
     if c.gate {
         params.with_gate(c.gate_probability)
     } else {
@@ -925,6 +958,26 @@ fn imm_stage<const N: usize, const M: usize>(
     spec: &StageSpec,
     ctx: &BuildContext<'_>,
 ) -> Result<Built, PipelineError> {
+    let StageConfig::Imm(c) = &spec.config else {
+        unreachable!("an imm stage's config")
+    };
+    if c.lag > 0 && c.constrain.is_some() {
+        return Err(PipelineError::Stage {
+            stage: ctx.stage,
+            kind: spec.config.kind(),
+            message: "`constrain` feeds the projection back into a causal filter; with `lag`, put a `bones` stage \
+                      after the smoother instead (on the shared recordings the feedback made the smoothed output worse)"
+                .to_owned(),
+        });
+    }
+    if c.lag > 0 {
+        return point_stage(spec, ctx, |cfg, ctx| {
+            let StageConfig::Imm(c) = cfg else {
+                unreachable!("per-point configs share the stage's kind")
+            };
+            ImmFixedLag::<N, M, IMM_WINDOW>::new(imm_params::<N, M>(c, ctx)?, c.lag)
+        });
+    }
     let filters = (0..ctx.names.len())
         .map(shared_per_point(spec, ctx, |cfg| {
             let StageConfig::Imm(c) = cfg else {
@@ -934,9 +987,6 @@ fn imm_stage<const N: usize, const M: usize>(
         }))
         .collect::<Result<_, _>>()?;
     let imm = AxisStage { filters };
-    let StageConfig::Imm(c) = &spec.config else {
-        unreachable!("an imm stage's config")
-    };
     match &c.constrain {
         Some(c) => Ok(Built::Causal(Box::new(rigid_feedback_stage(imm, c, spec, ctx)?))),
         None => Ok(Built::Causal(Box::new(imm))),
@@ -2044,20 +2094,33 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         StageConfig::Dictionary(c) => learned::build_dictionary(c, spec, ctx),
         StageConfig::Bones(c) => bones_stage(c, spec, ctx),
         StageConfig::Imm(c) => {
-            // Every point shares the order and the model count: they size the filters.
+            // Every point shares the order and the model count (they size the filters) and the lag (the
+            // stage's look-ahead).
             let shape = |o: &ImmConfig| (o.order, o.bandwidths_hz.len());
-            if let Some((name, _)) = spec
-                .points
-                .iter()
-                .find(|(_, o)| !matches!(o, StageConfig::Imm(o) if shape(o) == shape(c)))
-            {
+            for (name, o) in &spec.points {
+                let StageConfig::Imm(o) = o else { continue };
+                let (key, value, rule) = if shape(o) != shape(c) {
+                    (
+                        "bandwidths_hz",
+                        o.bandwidths_hz.len(),
+                        "the order and the number of models must be the same for every point of the stage",
+                    )
+                } else if o.lag != c.lag {
+                    (
+                        "lag",
+                        o.lag,
+                        "the lag must be the same for every point of the stage",
+                    )
+                } else {
+                    continue;
+                };
                 return Err(ctx.param_error(
                     kind,
                     Some(name),
                     ParamError::BadInteger {
-                        name: "bandwidths_hz",
-                        value: c.bandwidths_hz.len(),
-                        rule: "the order and the number of models must be the same for every point of the stage",
+                        name: key,
+                        value,
+                        rule,
                     },
                 ));
             }
