@@ -5,6 +5,7 @@
 //! filter state exactly as it was. Processing an accepted frame does not allocate: each stream's buffers are
 //! sized when the stream's layout is fixed by its first good frame.
 
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use skelfilt::Units;
@@ -74,6 +75,12 @@ impl core::fmt::Display for Reject {
 pub trait FrameRefiner {
     /// Refines one frame captured at `t_ns`.
     fn refine(&mut self, t_ns: i64, xyz: &[f64], confidence: Option<&[f64]>) -> (&[f64], &[Provenance]);
+
+    /// Frames by which the refined output lags the input (a fixed-lag smoother's look-ahead; 0 for filters):
+    /// the output of `refine` describes the frame received that many calls earlier.
+    fn lookahead(&self) -> usize {
+        0
+    }
 }
 
 /// Builds a [`FrameRefiner`] for a stream once its point count is known.
@@ -132,6 +139,10 @@ impl<F: ScalarFilter + Clone> RefinerFactory for BankFactory<F> {
 impl FrameRefiner for OnlinePipeline {
     fn refine(&mut self, t_ns: i64, xyz: &[f64], confidence: Option<&[f64]>) -> (&[f64], &[Provenance]) {
         self.update(t_ns, xyz, confidence)
+    }
+
+    fn lookahead(&self) -> usize {
+        self.lookahead_frames()
     }
 }
 
@@ -235,6 +246,9 @@ struct Stream<R> {
     last_seen: Instant,
     input: Vec<f64>,
     confidence: Vec<f64>,
+    // With a look-ahead of `L` frames: the sequence number, timestamp and confidence of the last `L` accepted
+    // frames, oldest first (the refined output describes the oldest); capacity `L + 1`, so it never grows.
+    delayed: VecDeque<(u64, i64, [f32; MAX_POINTS])>,
 }
 
 /// One refiner state per stream id.
@@ -288,11 +302,19 @@ impl<F: RefinerFactory> StreamTable<F> {
     }
 
     /// Checks `frame`, refines it with its stream's state and fills `out` (all fields but `processing_ns` and
-    /// `daemon_seq`). `now` is the receive time, used for silence expiry.
+    /// `daemon_seq`). `now` is the receive time, used for silence expiry. Returns whether `out` holds a refined
+    /// frame to publish: a refiner with a look-ahead of `L` frames (a fixed-lag smoother) outputs the frame
+    /// received `L` frames earlier, with that frame's `seq`, `t_ns` and confidence, and nothing for a stream's
+    /// first `L` frames.
     ///
     /// # Errors
     /// The [`Reject`] reason for a bad frame; it is counted and no state changes.
-    pub fn process(&mut self, frame: &RawFrame, now: Instant, out: &mut RefinedFrame) -> Result<(), Reject> {
+    pub fn process(
+        &mut self,
+        frame: &RawFrame,
+        now: Instant,
+        out: &mut RefinedFrame,
+    ) -> Result<bool, Reject> {
         self.totals.frames_in += 1;
         let Some(index) = self.find_or_insert(frame.stream_id, now) else {
             self.totals.rejected_stream_limit += 1;
@@ -337,19 +359,36 @@ impl<F: RefinerFactory> StreamTable<F> {
             return Err(Reject::Refiner);
         };
         let confidence = any_confidence.then_some(stream.confidence.as_slice());
+        let lag = refiner.lookahead();
         let (values, flags) = refiner.refine(frame.t_ns, &stream.input, confidence);
+        // A look-ahead of `L` frames: the output describes the frame received `L` frames ago, published with
+        // its header; nothing is published until `L` frames have arrived.
+        let (seq, t_ns, source_confidence) = if lag == 0 {
+            (frame.seq, frame.t_ns, frame.confidence)
+        } else {
+            stream
+                .delayed
+                .push_back((frame.seq, frame.t_ns, frame.confidence));
+            if stream.delayed.len() <= lag {
+                return Ok(false);
+            }
+            let Some(oldest) = stream.delayed.pop_front() else {
+                return Ok(false);
+            };
+            oldest
+        };
 
         out.stream_id = frame.stream_id;
         out.point_count = frame.point_count;
-        out.seq = frame.seq;
-        out.t_ns = frame.t_ns;
+        out.seq = seq;
+        out.t_ns = t_ns;
         for (dst, &v) in out.xyz.iter_mut().zip(values) {
             #[expect(clippy::cast_possible_truncation, reason = "the wire carries f32 coordinates")]
             let v32 = v as f32;
             *dst = v32;
         }
         out.xyz[3 * points..].fill(f32::NAN);
-        out.confidence = frame.confidence;
+        out.confidence = source_confidence;
         out.confidence[points..].fill(f32::NAN);
         for (dst, axes) in out.provenance.iter_mut().zip(flags.chunks_exact(3)) {
             *dst = axes
@@ -361,7 +400,7 @@ impl<F: RefinerFactory> StreamTable<F> {
         out.provenance[points..].fill(Provenance::Missing.code());
         stream.stats.frames_out += 1;
         self.totals.frames_out += 1;
-        Ok(())
+        Ok(true)
     }
 
     /// Drops every stream silent for longer than the configured timeout; returns how many were dropped.
@@ -393,6 +432,7 @@ impl<F: RefinerFactory> StreamTable<F> {
             last_seen: now,
             input: Vec::new(),
             confidence: Vec::new(),
+            delayed: VecDeque::new(),
         });
         self.totals.streams_created += 1;
         log::info!("stream {id}: new");
@@ -443,6 +483,8 @@ fn check<F: RefinerFactory>(
         stream.stats.point_count = frame.point_count;
         stream.input = vec![f64::NAN; 3 * points];
         stream.confidence = vec![1.0; points];
+        let lag = stream.refiner.as_ref().map_or(0, FrameRefiner::lookahead);
+        stream.delayed = VecDeque::with_capacity(lag + 1);
         log::info!("stream {}: layout fixed at {points} points", frame.stream_id);
     }
     Ok(())

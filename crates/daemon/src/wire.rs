@@ -89,9 +89,10 @@ pub struct RefinedFrame {
     pub stream_id: u32,
     /// The input frame's point count.
     pub point_count: u32,
-    /// The input frame's sequence number.
+    /// The input frame's sequence number (with a fixed-lag pipeline of look-ahead `L`: that of the input frame
+    /// `L` frames back, which this frame describes).
     pub seq: u64,
-    /// The input frame's capture time (ns).
+    /// The input frame's capture time (ns; with a fixed-lag pipeline, that of the frame described).
     pub t_ns: i64,
     /// Time the daemon spent on this frame, from receiving it to handing it to iceoryx2 (ns).
     pub processing_ns: u64,

@@ -106,6 +106,34 @@ fn processing_frames_of_known_streams_does_not_allocate() {
 }
 
 #[test]
+fn a_fixed_lag_pipeline_does_not_allocate_either() {
+    let config = DaemonConfig::default();
+    let factory = PipelineFactory::new(
+        skelfilt::pipeline::Pipeline::preset("imm_smoother").expect("preset"),
+        30.0,
+        skelfilt::Units::M,
+        Vec::new(),
+    )
+    .expect("online");
+    let mut table = StreamTable::new(factory, config.stream_limits());
+    let mut out = RefinedFrame::default();
+    let now = Instant::now();
+    for s in 0..2 {
+        assert!(!table.process(&frame(s, 0), now, &mut out).expect("first frame"));
+    }
+    let before = allocations();
+    for k in 1..100 {
+        for s in 0..2 {
+            let ready = table.process(&frame(s, k), now, &mut out).expect("good frame");
+            assert_eq!(ready, k >= 10);
+        }
+    }
+    let after = allocations();
+    assert_eq!(after - before, 0, "hot path allocated {} times", after - before);
+    assert_eq!(table.totals().frames_out, 2 * 90);
+}
+
+#[test]
 fn a_turn_of_the_serve_loop_allocates_only_iceoryx2s_sample_state() {
     let (config, mut server) = serve_loop("fallback_cycle_us = 1000000\n", "alloc");
 

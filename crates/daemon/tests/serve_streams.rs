@@ -1,5 +1,5 @@
-//! The stream table in-process: silence expiry, fresh state after it, stream limit, and rejected frames
-//! leaving the state untouched.
+//! The stream table in-process: silence expiry, fresh state after it, stream limit, rejected frames leaving
+//! the state untouched, and a fixed-lag pipeline's output carrying the header of the frame it describes.
 
 use std::time::{Duration, Instant};
 
@@ -145,4 +145,52 @@ fn cpu_time_of_reads_proc_stat() {
             x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
         }
     }
+}
+
+#[test]
+#[expect(
+    clippy::cast_possible_truncation,
+    clippy::float_cmp,
+    reason = "the wire carries f32: the daemon's values are the library's rounded once, compared bit for bit"
+)]
+fn a_fixed_lag_pipeline_publishes_each_frame_with_its_own_header_lag_frames_later() {
+    use skelfilt::pipeline::{Pipeline, StreamLayout};
+    use skelfilt_daemon::streams::PipelineFactory;
+
+    let config = DaemonConfig::default();
+    let pipeline = Pipeline::preset("imm_smoother").expect("preset");
+    let lag = pipeline.lookahead_frames().expect("online");
+    assert_eq!(lag, 10);
+    let factory =
+        PipelineFactory::new(pipeline.clone(), 30.0, skelfilt::Units::M, Vec::new()).expect("online");
+    let mut t = StreamTable::new(factory, config.stream_limits());
+    // The same frames through the library's online pipeline, for the values.
+    let names: Vec<String> = (0..3).map(|j| format!("p{j}")).collect();
+    let mut reference = pipeline
+        .online(&StreamLayout::new(names, 30.0, skelfilt::Units::M))
+        .expect("online");
+    let mut out = RefinedFrame::default();
+    let now = Instant::now();
+    let mut published = 0;
+    for k in 0..40_u64 {
+        let mut f = frame(1, k);
+        f.confidence[..3].fill(0.5 + 0.01 * k as f32);
+        let input: Vec<f64> = f.xyz[..9].iter().map(|&v| f64::from(v)).collect();
+        let conf: Vec<f64> = f.confidence[..3].iter().map(|&c| f64::from(c)).collect();
+        let (expected, _) = reference.update(f.t_ns, &input, Some(&conf));
+        let expected: Vec<f32> = expected.iter().map(|&v| v as f32).collect();
+        let ready = t.process(&f, now, &mut out).expect("good");
+        assert_eq!(ready, k >= lag as u64, "frame {k}");
+        if !ready {
+            continue;
+        }
+        published += 1;
+        let source = k - lag as u64;
+        assert_eq!(out.seq, source, "frame {k}");
+        assert_eq!(out.t_ns, frame(1, source).t_ns, "frame {k}");
+        assert_eq!(out.confidence[0], 0.5 + 0.01 * source as f32, "frame {k}");
+        assert_eq!(out.coords(), &expected[..], "frame {k}");
+    }
+    assert_eq!(published, 30);
+    assert_eq!(t.totals().frames_out, 30);
 }

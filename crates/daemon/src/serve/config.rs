@@ -88,8 +88,10 @@ pub struct ServeSettings {
     pub max_nodes: usize,
     /// Pipeline configuration file (TOML) run on each stream. Default: none, use `preset`.
     pub pipeline: Option<PathBuf>,
-    /// Built-in pipeline preset run on each stream when `pipeline` is not given. Must be causal
-    /// (`mediapipe`, `kinect`, `kalman`, `imm`). Default `"mediapipe"` (One Euro).
+    /// Built-in pipeline preset run on each stream when `pipeline` is not given. Must run online: causal
+    /// (`mediapipe`, `kinect`, `kalman`, `imm`) or fixed-lag (`imm_smoother`: each refined frame carries the
+    /// `seq`, `t_ns` and confidence of the input frame it describes, 10 frames back). Default `"mediapipe"`
+    /// (One Euro).
     pub preset: String,
     /// Nominal frame rate of the streams in Hz, for the pipeline's cutoffs and durations (timestamps drive the
     /// filters; this only sets parameters given in frames or Hz). Default 30.

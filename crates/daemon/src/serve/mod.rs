@@ -291,13 +291,18 @@ impl Output {
     fn refine<F: RefinerFactory>(&mut self, table: &mut StreamTable<F>, frame: &RawFrame) {
         let received = Instant::now();
         let elapsed_ns = || u64::try_from(received.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        if let Err(reason) = table.process(frame, received, &mut self.frame) {
-            log::debug!(
-                "stream {}: frame {} rejected: {reason}",
-                frame.stream_id,
-                frame.seq
-            );
-            return;
+        match table.process(frame, received, &mut self.frame) {
+            Ok(true) => {}
+            // A fixed-lag pipeline's first frames: nothing to publish yet.
+            Ok(false) => return,
+            Err(reason) => {
+                log::debug!(
+                    "stream {}: frame {} rejected: {reason}",
+                    frame.stream_id,
+                    frame.seq
+                );
+                return;
+            }
         }
         self.frame.daemon_seq = self.daemon_seq;
         self.frame.processing_ns = elapsed_ns();

@@ -56,6 +56,11 @@ pub const PRESETS: &[Preset] = &[
         summary: "interacting multiple models: a calm and an agile Kalman model per coordinate, gated",
         toml: preset_file!("imm"),
     },
+    Preset {
+        name: "imm_smoother",
+        summary: "the imm filter as a fixed-lag smoother: 10 frames of look-ahead, 2 % outliers expected",
+        toml: preset_file!("imm_smoother"),
+    },
 ];
 
 impl Preset {
