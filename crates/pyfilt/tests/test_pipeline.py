@@ -44,6 +44,24 @@ def test_online_update_loop_equals_offline_run(preset: str) -> None:
     np.testing.assert_array_equal(first, x[10])
 
 
+@pytest.mark.parametrize("preset", ["imm", "imm_smoother"])
+def test_imm_presets_online_equal_offline_with_their_lookahead(preset: str) -> None:
+    x = skeleton()
+    x[50:53, 2, :] = np.nan
+    x[120, 0, 1] = 5.0
+    p = skelfilt.Pipeline.preset(preset, rate=100.0)
+    lag = p.lookahead
+    assert lag == (10 if preset == "imm_smoother" else 0)
+    frames = np.array([p.update(x[t])[0] for t in range(len(x))])
+    off = p.run(x)
+    assert off.shape == x.shape
+    # Online, the frame returned for input t describes frame t - lag; the first lag outputs are missing.
+    assert np.isnan(frames[:lag]).all()
+    np.testing.assert_array_equal(frames[lag:], off[: len(x) - lag])
+    # The outlier at frame 120 is gated: the refined value stays near the track.
+    assert abs(off[120, 0, 1] - x[119, 0, 1]) < 0.5
+
+
 def test_explicit_timestamps_equal_the_rate_clock() -> None:
     x = skeleton(100)
     a = skelfilt.Pipeline.preset("mediapipe", rate=100.0)
