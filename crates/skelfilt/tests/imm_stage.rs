@@ -22,6 +22,23 @@ fn data_dir() -> PathBuf {
     )
 }
 
+/// The tennis serve, recorded at 50 Hz (the rate of the survey's Human3.6M rows), in metres.
+fn tennis_serve() -> Motion {
+    let path = data_dir().join("clean/ktk_tennis_serve.c3d");
+    skelfilt::io::read(&path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_units(skelfilt::Units::M)
+}
+
+/// `config` run offline over `noisy`.
+fn run(config: &str, noisy: &Motion) -> Motion {
+    Pipeline::from_toml(config)
+        .unwrap()
+        .run_offline(noisy)
+        .unwrap()
+        .motion
+}
+
 fn mpjpe(a: &Motion, b: &Motion) -> f64 {
     skelfilt::metrics::score(a, b).overall.mpjpe_mm
 }
@@ -85,18 +102,7 @@ const IMM: &str = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidth
 
 #[test]
 fn beats_the_single_model_kalman_at_the_survey_rate_and_feedback_helps() {
-    // The tennis serve is recorded at 50 Hz, the rate of the survey's Human3.6M rows.
-    let path = data_dir().join("clean/ktk_tennis_serve.c3d");
-    let truth = skelfilt::io::read(&path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-        .to_units(skelfilt::Units::M);
-    let run = |config: &str, noisy: &Motion| {
-        Pipeline::from_toml(config)
-            .unwrap()
-            .run_offline(noisy)
-            .unwrap()
-            .motion
-    };
+    let truth = tennis_serve();
     for (kind, seed) in [(NoiseKind::Lej, 1), (NoiseKind::Mke, 2)] {
         let noisy = corrupt(&truth, kind, &NoiseParams::default(), seed);
         let kalman = mpjpe(&run(KALMAN_CV, &noisy), &truth);
@@ -228,17 +234,7 @@ fn with_a_lag_the_stage_runs_the_fixed_lag_smoother_bit_for_bit() {
 
 #[test]
 fn the_smoother_beats_the_kalman_fixed_lag_smoother_at_the_survey_rate() {
-    let path = data_dir().join("clean/ktk_tennis_serve.c3d");
-    let truth = skelfilt::io::read(&path)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-        .to_units(skelfilt::Units::M);
-    let run = |config: &str, noisy: &Motion| {
-        Pipeline::from_toml(config)
-            .unwrap()
-            .run_offline(noisy)
-            .unwrap()
-            .motion
-    };
+    let truth = tennis_serve();
     let fixed_lag = "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\n\
                      bandwidth_hz = 8\ngate_probability = 0.999\nper_coordinate = true\n";
     let imm = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n";
