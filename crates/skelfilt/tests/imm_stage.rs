@@ -136,6 +136,10 @@ fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
         ("lag = 31\n", &["imm", "lag"][..]),
         ("outlier_probability = 0.7\n", &["imm", "outlier_probability"][..]),
         (
+            "outlier_probability = -0.1\n",
+            &["imm", "outlier_probability"][..],
+        ),
+        (
             "outlier_probability = 0.1\noutlier_std = -1\n",
             &["imm", "outlier_std"][..],
         ),

@@ -938,14 +938,11 @@ fn imm_params<const N: usize, const M: usize>(
         .with_mode_time(c.mode_time_s)?
         .with_max_rejections(c.max_rejections)
         .with_gap(gap_policy(c.max_gap, ctx));
-    let params = if c.outlier_probability > 0.0 {
-        let outlier_std = c
-            .outlier_std
-            .unwrap_or(ImmConfig::OUTLIER_STD_RATIO * c.measurement_std);
-        params.with_outliers(c.outlier_probability, ctx.length(outlier_std))?
-    } else {
-        params
-    };
+    // `with_outliers` validates both keys and turns the mixture off at probability 0.
+    let outlier_std = c
+        .outlier_std
+        .unwrap_or(ImmConfig::OUTLIER_STD_RATIO * c.measurement_std);
+    let params = params.with_outliers(c.outlier_probability, ctx.length(outlier_std))?;
     if c.gate {
         params.with_gate(c.gate_probability)
     } else {
