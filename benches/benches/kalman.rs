@@ -3,8 +3,8 @@
 //! noise, fixed-lag order 1 (lag 10), the interacting multiple model filter (order 1, two models, gated: `imm2`;
 //! three models: `imm3`; with the outlier mixture: `imm2_outliers`; its fixed-lag smoother, lag 20:
 //! `imm2_fixed_lag20`); the Kalman + differential evolution bank (`KalmanDe`, Das et al.) per
-//! 17-joint frame; plus the offline RTS smoother and `tune` over a 1000-frame point. Goal: order-1 bank under
-//! 2 microseconds per 17-point frame.
+//! 17-joint frame; plus the offline RTS smoother, the offline IMM smoother (`imm2_smooth`) and `tune` over a
+//! 1000-frame point. Goal: order-1 bank under 2 microseconds per 17-point frame.
 //!
 //! Run: `cargo bench -p skelfilt-benches --bench kalman -- --quick`
 
@@ -14,7 +14,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use skelfilt_benches::test_signal;
 use skelfilt_filters::kalman::{
     AdaptiveNoise, DeParams, FixedLag, Imm, ImmFixedLag, ImmParams, Kalman, KalmanDe, KalmanParams,
-    RobustParams, TuneOptions, rts_smooth, tune,
+    RobustParams, TuneOptions, imm_smooth, rts_smooth, tune,
 };
 use skelfilt_filters::{PointBank, PointFilter, Provenance, VecPointBank};
 
@@ -86,6 +86,10 @@ fn offline(c: &mut Criterion) {
     let mut group = c.benchmark_group("kalman/offline");
     group.bench_function("rts_order1_1000_frames", |b| {
         b.iter(|| black_box(rts_smooth(&p1, &t_ns, black_box(&xyz), None).expect("increasing")));
+    });
+    let imm2 = ImmParams::<2, 2>::from_noise(0.005, [2.0, 10.0], 100.0).expect("valid");
+    group.bench_function("imm2_smooth_order1_1000_frames", |b| {
+        b.iter(|| black_box(imm_smooth(&imm2, &t_ns, black_box(&xyz), None).expect("increasing")));
     });
     let options = TuneOptions::new(1e-2, 1e6).expect("valid");
     group.bench_function("tune_q_order1_1000_frames", |b| {

@@ -1,9 +1,13 @@
 //! The IMM fixed-lag smoother ([`ImmFixedLag`]) and the IMM's outlier mixture ([`ImmParams::with_outliers`]):
 //! with identical models the smoother is the Kalman fixed-lag RTS smoother ([`FixedLag`]); its delay, flags,
 //! stale timestamps and parameter errors; the mixture update against a hand computation, its limit without
-//! outliers, and what it does to an outlier.
+//! outliers, and what it does to an outlier. The offline smoother ([`imm_smooth`]): with identical models it is
+//! the Kalman RTS smoother ([`rts_smooth`]), and it is the fixed-lag smoother with the whole sequence in its
+//! window.
 
-use skelfilt_filters::kalman::{FixedLag, Imm, ImmFixedLag, ImmParams, KalmanParams};
+use skelfilt_filters::kalman::{
+    FixedLag, Imm, ImmFixedLag, ImmParams, KalmanParams, RtsError, imm_smooth, rts_smooth,
+};
 use skelfilt_filters::{ParamError, PointFilter, Provenance};
 
 const DT_NS: i64 = 10_000_000;
@@ -65,6 +69,89 @@ fn identical_models_give_the_kalman_fixed_lag_smoother() {
             "no {flag:?} output: {flags_seen:?}"
         );
     }
+}
+
+/// The first `n` frames of [`track`]: timestamps, positions and confidences.
+fn sequence(n: usize) -> (Vec<i64>, Vec<[f64; 3]>, Vec<f64>) {
+    let t = (0..n).map(|k| i64::try_from(k).unwrap() * DT_NS).collect();
+    let (xyz, c) = (0..n).map(track).unzip();
+    (t, xyz, c)
+}
+
+#[test]
+fn offline_with_identical_models_is_the_kalman_rts_smoother() {
+    let (q, r) = (2.0, 1e-4);
+    let (t, xyz, c) = sequence(500);
+    let imm = imm_smooth(&ImmParams::<2, 2>::new([q, q], r).unwrap(), &t, &xyz, Some(&c)).unwrap();
+    let kf = rts_smooth(&KalmanParams::<2>::new(q, r).unwrap(), &t, &xyz, Some(&c)).unwrap();
+    assert_eq!(imm.flags, kf.flags);
+    let mut worst = 0.0_f64;
+    for (k, (a, b)) in imm.positions.iter().zip(&kf.positions).enumerate() {
+        for i in 0..3 {
+            assert_eq!(a[i].is_nan(), b[i].is_nan(), "frame {k}: {a:?} vs {b:?}");
+            if a[i].is_finite() {
+                worst = worst.max((a[i] - b[i]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-10, "largest difference {worst:e}");
+    for flag in [Provenance::Filtered, Provenance::Filled, Provenance::Missing] {
+        assert!(imm.flags.contains(&flag), "no {flag:?} output");
+    }
+}
+
+#[test]
+fn offline_is_the_fixed_lag_smoother_with_the_whole_sequence_in_its_window() {
+    // Two different models, the outlier mixture and the gate: 25 frames fit a lag of 30, and steps without
+    // measurements past the end leave the smoothed estimates of the earlier frames unchanged.
+    let params = ImmParams::<2, 2>::from_noise(0.004, [2.0, 10.0], 100.0)
+        .unwrap()
+        .with_outliers(0.05, 0.02)
+        .unwrap()
+        .with_gate(0.999)
+        .unwrap();
+    let n = 25;
+    let (t, mut xyz, c) = sequence(n);
+    xyz[7][0] += 0.05;
+    let offline = imm_smooth(&params, &t, &xyz, Some(&c)).unwrap();
+    let lag = 30;
+    let mut online = ImmFixedLag::<2, 2, 31>::new(params, lag).unwrap();
+    let mut worst = 0.0_f64;
+    for s in 0..n + lag {
+        let (z, conf) = if s < n {
+            (xyz[s], c[s])
+        } else {
+            ([f64::NAN; 3], 1.0)
+        };
+        let out = online.step(i64::try_from(s).unwrap() * DT_NS, z, conf);
+        let Some(k) = s.checked_sub(lag) else { continue };
+        assert_eq!(online.axis_flags(), offline.axis_flags[k], "frame {k}");
+        assert_eq!(out.flag, offline.flags[k], "frame {k}");
+        for i in 0..3 {
+            let d = (out.xyz[i] - offline.positions[k][i]).abs();
+            assert!(d.is_finite() || out.xyz[i].is_nan() && offline.positions[k][i].is_nan());
+            if d.is_finite() {
+                worst = worst.max(d);
+            }
+        }
+    }
+    assert!(worst < 1e-12, "largest difference {worst:e}");
+    assert!(offline.axis_flags[7][0] != Provenance::Missing);
+}
+
+#[test]
+fn offline_timestamps_must_increase() {
+    let params = ImmParams::<2, 2>::from_noise(0.01, [2.0, 10.0], 100.0).unwrap();
+    let (mut t, xyz, _) = sequence(10);
+    t[6] = t[5];
+    assert_eq!(
+        imm_smooth(&params, &t, &xyz, None),
+        Err(RtsError::TimestampNotIncreasing {
+            frame: 6,
+            t_ns: t[5],
+            prev_ns: t[5]
+        })
+    );
 }
 
 #[test]

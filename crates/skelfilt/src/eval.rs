@@ -550,6 +550,15 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
          outlier_probability = 0.02\n\n\
          [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
     ),
+    // Without the gate the mixture alone handles the outliers (its outlier component, 5 x 58 mm, is about the
+    // spread of the survey's HEJ errors): better on all three kinds here, but real pose estimators make errors
+    // far beyond it, so the presets keep the gate.
+    (
+        "imm_mix_ungated_lag20+rigid",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n\
+         outlier_probability = 0.02\ngate = false\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\ndiscover = \"1 s\"\nlengths = \"running_median\"\n",
+    ),
     (
         "fixed_lag20+rigid",
         "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\
@@ -559,6 +568,19 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
     (
         "rts+rigid",
         "[[stage]]\nkind = \"rts\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 8\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\nlengths = \"median\"\n",
+    ),
+    // The IMM smoothed over the whole recording (offline), then the rigid pairs of the whole recording at their
+    // median lengths; and the same with the ungated outlier mixture.
+    (
+        "imm_rts+rigid",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\noffline = true\n\n\
+         [[stage]]\nkind = \"bones\"\npairs = \"auto\"\nlengths = \"median\"\n",
+    ),
+    (
+        "imm_mix_rts+rigid",
+        "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\noffline = true\n\
+         outlier_probability = 0.02\ngate = false\n\n\
          [[stage]]\nkind = \"bones\"\npairs = \"auto\"\nlengths = \"median\"\n",
     ),
     // Gap filling for clean data with holes (not a smoother): measured coordinates pass through, missing ones

@@ -2,14 +2,15 @@
 //! `skelfilt-filters` bit for bit, online as offline; it beats the single-model Kalman filter of the eval
 //! catalogue on a 50 Hz recording under the survey's jitter, and its rigid-pair feedback helps further; with
 //! `lag` it is the fixed-lag smoother, bit for bit, and beats the Kalman fixed-lag smoother; the outlier keys
-//! reach the filter; bad keys are errors naming the stage, the key and the point.
+//! reach the filter; with `offline = true` it is the offline smoother, bit for bit, and offline; bad keys are
+//! errors naming the stage, the key and the point.
 
 use std::path::{Path, PathBuf};
 
 use skelfilt::Motion;
 use skelfilt::noise::{NoiseKind, NoiseParams, corrupt};
 use skelfilt::pipeline::{Pipeline, StreamLayout};
-use skelfilt_filters::kalman::{Imm, ImmFixedLag, ImmParams};
+use skelfilt_filters::kalman::{Imm, ImmFixedLag, ImmParams, imm_smooth};
 use skelfilt_filters::{PointFilter, Provenance};
 
 #[path = "common/rigid.rs"]
@@ -144,6 +145,19 @@ fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
             &["imm", "outlier_std"][..],
         ),
         ("lag = 10\nconstrain = {}\n", &["imm", "constrain", "bones"][..]),
+        ("offline = true\nlag = 5\n", &["imm", "offline", "lag"][..]),
+        (
+            "offline = true\nconstrain = {}\n",
+            &["imm", "offline", "constrain"][..],
+        ),
+        (
+            "[stage.points.p4]\noffline = true\n",
+            &["imm", "p4", "offline", "every point"][..],
+        ),
+        (
+            "offline = true\n[stage.points.p4]\noffline = false\n",
+            &["imm", "p4", "offline", "every point"][..],
+        ),
         (
             "lag = 10\n[stage.points.p2]\nlag = 5\n",
             &["imm", "p2", "lag", "every point"][..],
@@ -159,8 +173,15 @@ fn bad_keys_are_errors_naming_the_stage_the_key_and_the_point() {
             100.0,
             skelfilt::Units::M,
         );
+        // An offline-only stage is built (and its keys checked) by an offline run.
+        let names = (0..6).map(|j| format!("p{j}")).collect();
+        let motion = Motion::from_rate(vec![0.0; 10 * 18], 10, names, skelfilt::Units::M, 100.0).unwrap();
         let message = match Pipeline::from_toml(&text) {
             Err(e) => e.to_string(),
+            Ok(p) if p.lookahead_frames().is_none() => match p.run_offline(&motion) {
+                Err(e) => e.to_string(),
+                Ok(_) => panic!("{config}: accepted"),
+            },
             Ok(p) => match p.online(&layout) {
                 Err(e) => e.to_string(),
                 Ok(_) => panic!("{config}: accepted"),
@@ -234,6 +255,57 @@ fn with_a_lag_the_stage_runs_the_fixed_lag_smoother_bit_for_bit() {
         }
     }
     assert_eq!(emitted, frames - 12);
+}
+
+#[test]
+fn offline_the_stage_runs_the_offline_smoother_bit_for_bit() {
+    let (truth, _) = rigid::rigid_segments(0.0, 11);
+    let mut noisy = corrupt(&truth, NoiseKind::Hej, &NoiseParams::default(), 14);
+    noisy.positions_mut()[3 * 40 + 1] = f64::NAN;
+    let config = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\noffline = true\n\
+                  outlier_probability = 0.02\ngate = false\n";
+    let pipe = Pipeline::from_toml(config).unwrap();
+    assert_eq!(pipe.lookahead_frames(), None);
+    let layout = StreamLayout::of(&noisy).unwrap();
+    let message = pipe
+        .online(&layout)
+        .map(|_| ())
+        .expect_err("offline only")
+        .to_string();
+    assert!(
+        message.contains("offline") && message.contains("lag"),
+        "{message}"
+    );
+    let out = run(config, &noisy);
+    let params = ImmParams::<2, 2>::from_noise(58.0, [2.0, 10.0], 100.0)
+        .unwrap()
+        .with_outliers(0.02, 5.0 * 0.058 / 0.001)
+        .unwrap();
+    let (frames, points) = (noisy.frames(), noisy.points());
+    let mut flagged = [0usize; 2];
+    for j in 0..points {
+        let xyz: Vec<[f64; 3]> = (0..frames)
+            .map(|t| [noisy.get(t, j, 0), noisy.get(t, j, 1), noisy.get(t, j, 2)])
+            .collect();
+        let s = imm_smooth(&params, noisy.timestamps_ns(), &xyz, None).unwrap();
+        for t in 0..frames {
+            for a in 0..3 {
+                assert_eq!(
+                    s.positions[t][a].to_bits(),
+                    out.get(t, j, a).to_bits(),
+                    "frame {t} point {j}"
+                );
+                let flag = out.provenance()[(t * points + j) * 3 + a];
+                assert_eq!(flag, s.axis_flags[t][a], "frame {t} point {j} axis {a}");
+                flagged[usize::from(flag == Provenance::Predicted)] += 1;
+            }
+        }
+    }
+    // The missing coordinate was bridged and flagged alone (the point's other coordinates are filtered).
+    assert_eq!(out.provenance()[3 * 40 + 1], Provenance::Filled);
+    assert_eq!(out.provenance()[3 * 40], Provenance::Filtered);
+    assert!(out.get(40 / points, 40 % points, 1).is_finite());
+    assert!(flagged[0] > 0);
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! Online fixed-lag smoothing of the interacting multiple model filter ([`super::Imm`]), with an
-//! allocation-free ring buffer.
+//! allocation-free ring buffer, and its offline twin over a whole sequence ([`imm_smooth`], `alloc`).
 //!
 //! The forward pass is the IMM filter. Its output at each step is, per coordinate, a mixture of `M` Gaussians;
 //! the smoother replaces it by the moment-matched Gaussian (mean `x`, covariance `P`, see below) and runs the RTS
@@ -61,6 +61,43 @@ impl<const N: usize, const M: usize> AxisEntry<N, M> {
     /// Whether the forward step used a measurement.
     const fn measured(&self) -> bool {
         matches!(self.flag, Provenance::Measured | Provenance::Filtered)
+    }
+}
+
+/// The filter's combined estimate of the step it just made, at `t_ns`.
+fn entry_of<const N: usize, const M: usize>(filter: &Imm<N, M>, t_ns: i64) -> Entry<N, M> {
+    let flags = filter.axis_flags();
+    let mut e = Entry { t_ns, ..Entry::EMPTY };
+    for (a, ae) in e.axes.iter_mut().enumerate() {
+        if let Some((x, p)) = filter.combined(a) {
+            ae.flag = flags[a];
+            ae.x = x;
+            ae.p = p;
+            ae.mu = filter.mode_probabilities(a);
+        }
+    }
+    e
+}
+
+/// Links each coordinate of `entry` (the step before the one `filter` just made) to that step, where the
+/// filter predicted from it: the smoother gain `C` and offset `b = x - C F x` of its backward step.
+fn link<const N: usize, const M: usize>(entry: &mut Entry<N, M>, filter: &Imm<N, M>) {
+    let flags = filter.axis_flags();
+    let f = *filter.last_transition();
+    for (e, &flag) in entry.axes.iter_mut().zip(&flags) {
+        let predicted_from_it = matches!(
+            flag,
+            Provenance::Filtered | Provenance::Rejected | Provenance::Predicted
+        );
+        if e.flag == Provenance::Missing || !predicted_from_it {
+            continue;
+        }
+        let pp = filter.predicted_covariance(&e.p, &e.mu);
+        if let Some(c) = smoother_gain(&e.p, &f, &pp) {
+            e.b = e.x - c * f * e.x;
+            e.c = c;
+            e.linked_next = true;
+        }
     }
 }
 
@@ -173,7 +210,7 @@ impl<const N: usize, const M: usize, const CAP: usize> ImmFixedLag<N, M, CAP> {
         } else {
             self.len += 1;
         }
-        let current = self.current_entry(t_ns);
+        let current = entry_of(&self.filter, t_ns);
         let newest = self.slot(self.len - 1);
         self.ring[newest] = current;
         Some(out)
@@ -193,45 +230,11 @@ impl<const N: usize, const M: usize, const CAP: usize> ImmFixedLag<N, M, CAP> {
         self.last
     }
 
-    /// The forward filter's combined estimate of the step it just made.
-    fn current_entry(&self, t_ns: i64) -> Entry<N, M> {
-        let flags = self.filter.axis_flags();
-        let mut e = Entry { t_ns, ..Entry::EMPTY };
-        for (a, ae) in e.axes.iter_mut().enumerate() {
-            if let Some((x, p)) = self.filter.combined(a) {
-                ae.flag = flags[a];
-                ae.x = x;
-                ae.p = p;
-                ae.mu = self.filter.mode_probabilities(a);
-            }
-        }
-        e
-    }
-
     /// Links each coordinate of the newest window entry to the step the filter just made, where it predicted
     /// from it.
     fn link_newest(&mut self) {
-        let flags = self.filter.axis_flags();
-        let f = *self.filter.last_transition();
         let newest = self.slot(self.len - 1);
-        for (a, &flag) in flags.iter().enumerate() {
-            let e = &self.ring[newest].axes[a];
-            let predicted_from_it = matches!(
-                flag,
-                Provenance::Filtered | Provenance::Rejected | Provenance::Predicted
-            );
-            if e.flag == Provenance::Missing || !predicted_from_it {
-                continue;
-            }
-            let pp = self.filter.predicted_covariance(&e.p, &e.mu);
-            if let Some(c) = smoother_gain(&e.p, &f, &pp) {
-                let b = e.x - c * f * e.x;
-                let e = &mut self.ring[newest].axes[a];
-                e.c = c;
-                e.b = b;
-                e.linked_next = true;
-            }
-        }
+        link(&mut self.ring[newest], &self.filter);
     }
 
     /// Backward pass from the newest step of the full window to the oldest; the smoothed output of the oldest.
@@ -292,5 +295,113 @@ impl<const N: usize, const M: usize, const CAP: usize> PointFilter for ImmFixedL
 
     fn stale_timestamps(&self) -> u64 {
         self.filter.stale_timestamps()
+    }
+}
+
+#[cfg(feature = "alloc")]
+pub use offline::{ImmSmoothed, imm_smooth};
+
+#[cfg(feature = "alloc")]
+mod offline {
+    use alloc::vec::Vec;
+
+    use super::{Entry, entry_of, link};
+    use crate::kalman::imm::{Imm, ImmParams};
+    use crate::kalman::linear::distrust;
+    use crate::kalman::rts::{RtsError, smoothed_flag};
+    use crate::{PointFilter, Provenance};
+
+    /// The IMM-smoothed sequence of one point, frame by frame (see [`imm_smooth`]).
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct ImmSmoothed {
+        /// Smoothed positions, `NaN` where [`Provenance::Missing`].
+        pub positions: Vec<[f64; 3]>,
+        /// One flag per coordinate and frame (as [`super::ImmFixedLag::axis_flags`]).
+        pub axis_flags: Vec<[Provenance; 3]>,
+        /// One flag per frame: the least trustworthy of its coordinates'.
+        pub flags: Vec<Provenance>,
+    }
+
+    /// Fixed-interval smoothing of one point's whole sequence: the [`Imm`] filter with `params` forward, then
+    /// the RTS backward pass over its combined estimates from the last frame to the first (the
+    /// combined-estimate smoother of the [module docs](super), with the whole recording as its window, so
+    /// frame `k` of the result equals the output of [`super::ImmFixedLag`] with a lag reaching the end of the
+    /// sequence). `xyz[k]` is measured at `t_ns[k]` (`NaN` = missing) with `confidence[k]` (`1` when `None`).
+    ///
+    /// # Errors
+    /// [`RtsError::TimestampNotIncreasing`] if the timestamps do not strictly increase.
+    ///
+    /// # Panics
+    /// If `xyz` or `confidence` does not have one entry per timestamp (a caller bug).
+    #[track_caller]
+    pub fn imm_smooth<const N: usize, const M: usize>(
+        params: &ImmParams<N, M>,
+        t_ns: &[i64],
+        xyz: &[[f64; 3]],
+        confidence: Option<&[f64]>,
+    ) -> Result<ImmSmoothed, RtsError> {
+        let n = t_ns.len();
+        assert!(
+            xyz.len() == n && confidence.is_none_or(|c| c.len() == n),
+            "imm_smooth: {} points and {:?} confidences for {n} timestamps",
+            xyz.len(),
+            confidence.map(<[f64]>::len)
+        );
+        if let Some(k) = t_ns.windows(2).position(|w| w[1] <= w[0]) {
+            return Err(RtsError::TimestampNotIncreasing {
+                frame: k + 1,
+                t_ns: t_ns[k + 1],
+                prev_ns: t_ns[k],
+            });
+        }
+        let mut filter = Imm::new(*params);
+        let mut entries: Vec<Entry<N, M>> = Vec::with_capacity(n);
+        for (k, (&t, &z)) in t_ns.iter().zip(xyz).enumerate() {
+            filter.step(t, z, confidence.map_or(1.0, |c| c[k]));
+            if let Some(last) = entries.last_mut() {
+                link(last, &filter);
+            }
+            entries.push(entry_of(&filter, t));
+        }
+        let mut positions = alloc::vec![[f64::NAN; 3]; n];
+        let mut axis_flags = alloc::vec![[Provenance::Missing; 3]; n];
+        for a in 0..3 {
+            let mut xs = None;
+            let mut later_measured = false;
+            for k in (0..n).rev() {
+                let e = &entries[k].axes[a];
+                if e.flag == Provenance::Missing {
+                    xs = None;
+                    later_measured = false;
+                    continue;
+                }
+                let smoothed = match xs {
+                    Some(next) if e.linked_next => {
+                        later_measured |= entries[k + 1].axes[a].measured();
+                        e.b + e.c * next
+                    }
+                    _ => {
+                        later_measured = false;
+                        e.x
+                    }
+                };
+                positions[k][a] = smoothed[0];
+                axis_flags[k][a] = smoothed_flag(e.flag, later_measured);
+                xs = Some(smoothed);
+            }
+        }
+        let flags = axis_flags
+            .iter()
+            .map(|f| {
+                f.iter().copied().fold(Provenance::Measured, |worst, f| {
+                    if distrust(f) > distrust(worst) { f } else { worst }
+                })
+            })
+            .collect();
+        Ok(ImmSmoothed {
+            positions,
+            axis_flags,
+            flags,
+        })
     }
 }

@@ -15,7 +15,8 @@
 //! * [`rts_smooth`] (offline, `alloc`) and [`FixedLag`] (online, look-ahead `L` frames): RTS smoothing
 //!   (module [`rts`]).
 //! * [`Imm`]: interacting multiple models, per coordinate a calm and an agile kinematic filter mixed by a
-//!   Markov chain (Blom & Bar-Shalom 1988; module [`imm`]), and [`ImmFixedLag`], its online fixed-lag smoother.
+//!   Markov chain (Blom & Bar-Shalom 1988; module [`imm`]), and [`ImmFixedLag`], its online fixed-lag smoother
+//!   ([`imm_smooth`]: the offline one, `alloc`).
 //! * [`KalmanDe`] (`alloc`): a bank of filters whose outputs are corrected towards bone lengths by
 //!   differential evolution with feedback (Das et al.), the survey's hybrid comparison method.
 //!
@@ -46,6 +47,8 @@ pub use ekf::{
 pub use fixed_lag::FixedLag;
 pub use imm::{Imm, ImmCv2, ImmParams};
 pub use imm_fixed_lag::ImmFixedLag;
+#[cfg(feature = "alloc")]
+pub use imm_fixed_lag::{ImmSmoothed, imm_smooth};
 pub use linear::{Kalman, KalmanParams};
 pub use models::{ObservationModel, PositionObservation, TransitionModel, WienerProcess};
 pub use robust::{RobustParams, chi2_quantile};

@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::kalman::{
     AdaptiveNoise, DeParams, FixedLag, Imm, ImmFixedLag, ImmParams, Kalman, KalmanDe, KalmanParams,
-    RobustParams, rts_smooth,
+    RobustParams, imm_smooth, rts_smooth,
 };
 use skelfilt_filters::{
     ButterworthParams, ButterworthSos, DistanceMode, Ema, EmaParams, GapPolicy, Hampel, HampelParams, Holt,
@@ -230,6 +230,10 @@ impl StageConfig {
             Self::Fill(_) => Some("interpolation needs the measured samples after each gap"),
             Self::Rts(_) => Some(
                 "the RTS smoother's backward pass starts at the end of the recording; use `kalman` online",
+            ),
+            Self::Imm(ImmConfig { offline: true, .. }) => Some(
+                "`offline = true` smooths back from the end of the recording; set `lag` (up to 30 frames) for the \
+                 online fixed-lag smoother",
             ),
             #[cfg(feature = "lowrank")]
             Self::Svt(_)
@@ -895,6 +899,10 @@ pub struct ImmConfig {
     /// ([`skelfilt_filters::kalman::ImmFixedLag`]): each output is the smoothed estimate of the frame `lag`
     /// frames earlier, as `fixed_lag`'s.
     pub lag: usize,
+    /// `true`: the fixed-interval smoother over the whole recording instead of a filter
+    /// ([`skelfilt_filters::kalman::imm_smooth`], the RTS pass of the fixed-lag smoother from the recording's
+    /// last frame; offline, as `rts` is for `kalman`). Not with `lag` or `constrain` (default `false`).
+    pub offline: bool,
 }
 
 /// The longest look-ahead of an `imm` stage, frames.
@@ -918,6 +926,7 @@ impl Default for ImmConfig {
             outlier_probability: 0.0,
             outlier_std: None,
             lag: 0,
+            offline: false,
         }
     }
 }
@@ -958,6 +967,26 @@ fn imm_stage<const N: usize, const M: usize>(
     let StageConfig::Imm(c) = &spec.config else {
         unreachable!("an imm stage's config")
     };
+    if c.offline && (c.lag > 0 || c.constrain.is_some()) {
+        return Err(PipelineError::Stage {
+            stage: ctx.stage,
+            kind: spec.config.kind(),
+            message: "`offline = true` is the smoother over the whole recording: it takes neither `lag` (the online \
+                      smoother's look-ahead) nor `constrain` (put a `bones` stage after it)"
+                .to_owned(),
+        });
+    }
+    if c.offline {
+        return offline_per_point(spec, ctx, |cfg, ctx| {
+            let StageConfig::Imm(c) = cfg else {
+                unreachable!("per-point configs share the stage's kind")
+            };
+            let params = imm_params::<N, M>(c, ctx)?;
+            Ok(axis_track_op(move |t, xyz, conf| {
+                imm_smooth(&params, t, xyz, conf).map(|s| (s.positions, s.axis_flags))
+            }))
+        });
+    }
     if c.lag > 0 && c.constrain.is_some() {
         return Err(PipelineError::Stage {
             stage: ctx.stage,
@@ -2108,6 +2137,12 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                         o.lag,
                         "the lag must be the same for every point of the stage",
                     )
+                } else if o.offline != c.offline {
+                    (
+                        "offline",
+                        usize::from(o.offline),
+                        "`offline` must be the same for every point of the stage",
+                    )
                 } else {
                     continue;
                 };
@@ -2348,6 +2383,48 @@ pub(crate) fn offline_per_point(
 /// Positions and flags of one point over the recording, from an RTS run.
 type PointTrack = (Vec<[f64; 3]>, Vec<Provenance>);
 
+/// Positions and per-coordinate flags of one point over the recording.
+type AxisTrack = (Vec<[f64; 3]>, Vec<[Provenance; 3]>);
+
+/// Wraps a per-point smoother `f(timestamps, xyz, confidence)` with a flag per coordinate as an offline
+/// operation over every point.
+fn axis_track_op<E: core::fmt::Display>(
+    f: impl Fn(&[i64], &[[f64; 3]], Option<&[f64]>) -> Result<AxisTrack, E> + Send + 'static,
+) -> OfflineOp {
+    Box::new(move |m: &mut Motion, _: &mut StageCounters| {
+        let (frames, points) = (m.frames(), m.points());
+        let times = m.timestamps_ns().to_vec();
+        for j in 0..points {
+            let (xyz, conf) = point_track(m, j);
+            let (out, flags) =
+                f(&times, &xyz, conf.as_deref()).map_err(|e| format!("point `{}`: {e}", m.names()[j]))?;
+            let (pos, prov) = m.positions_and_provenance_mut();
+            for t in 0..frames {
+                let i = (t * points + j) * 3;
+                pos[i..i + 3].copy_from_slice(&out[t]);
+                prov[i..i + 3].copy_from_slice(&flags[t]);
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Point `j`'s positions over the recording and its confidences, if any.
+fn point_track(m: &Motion, j: usize) -> (Vec<[f64; 3]>, Option<Vec<f64>>) {
+    let (frames, points) = (m.frames(), m.points());
+    let xyz = (0..frames)
+        .map(|t| {
+            let i = (t * points + j) * 3;
+            let p = &m.positions()[i..i + 3];
+            [p[0], p[1], p[2]]
+        })
+        .collect();
+    let conf = m
+        .confidence()
+        .map(|c| (0..frames).map(|t| c[t * points + j]).collect());
+    (xyz, conf)
+}
+
 /// Wraps a per-point smoother `f(timestamps, xyz, confidence)` as an offline operation over every point.
 fn rts_op<E: core::fmt::Display>(
     f: impl Fn(&[i64], &[[f64; 3]], Option<&[f64]>) -> Result<PointTrack, E> + Send + 'static,
@@ -2356,16 +2433,7 @@ fn rts_op<E: core::fmt::Display>(
         let (frames, points) = (m.frames(), m.points());
         let times = m.timestamps_ns().to_vec();
         for j in 0..points {
-            let xyz: Vec<[f64; 3]> = (0..frames)
-                .map(|t| {
-                    let i = (t * points + j) * 3;
-                    let p = &m.positions()[i..i + 3];
-                    [p[0], p[1], p[2]]
-                })
-                .collect();
-            let conf: Option<Vec<f64>> = m
-                .confidence()
-                .map(|c| (0..frames).map(|t| c[t * points + j]).collect());
+            let (xyz, conf) = point_track(m, j);
             let (out, flags) =
                 f(&times, &xyz, conf.as_deref()).map_err(|e| format!("point `{}`: {e}", m.names()[j]))?;
             let (pos, prov) = m.positions_and_provenance_mut();
