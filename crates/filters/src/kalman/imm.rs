@@ -319,6 +319,17 @@ fn joseph_update<const N: usize>(
     (x + k * nu, ikh * p * ikh.transpose() + k * k.transpose() * r)
 }
 
+/// The mode probabilities `w / sum(w)` from unnormalised weights, or `fallback` (the predicted probabilities)
+/// when the weights sum to zero or overflow.
+fn normalised<const M: usize>(w: [f64; M], fallback: [f64; M]) -> [f64; M] {
+    let total: f64 = w.iter().sum();
+    if total > 0.0 && total.is_finite() {
+        w.map(|wj| wj / total)
+    } else {
+        fallback
+    }
+}
+
 /// Transition, process noises and Markov matrix of the last distinct `dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct StepModels<const N: usize, const M: usize> {
@@ -573,12 +584,7 @@ impl<const N: usize, const M: usize> Imm<N, M> {
                 axis.p[j] = (p_new + p_new.transpose()) * 0.5;
                 w[j] = c[j] * likelihood;
             }
-            let total: f64 = w.iter().sum();
-            axis.mu = if total > 0.0 && total.is_finite() {
-                w.map(|wj| wj / total)
-            } else {
-                c
-            };
+            axis.mu = normalised(w, c);
             return (axis.position(), Provenance::Filtered);
         }
         // Joseph-form update of each model.
@@ -590,7 +596,6 @@ impl<const N: usize, const M: usize> Imm<N, M> {
         // Likelihoods relative to the best model's, L_j / L_best = sqrt(S_best / S_j) exp(-(d2_j - d2_best) / 2),
         // which neither overflows nor underflows for the best model (so the total is positive).
         let mut w = [0.0; M];
-        let mut total = 0.0;
         for j in 0..M {
             w[j] = if j == best {
                 c[j]
@@ -598,13 +603,8 @@ impl<const N: usize, const M: usize> Imm<N, M> {
                 let d2 = nu[j] * nu[j] / s[j];
                 c[j] * libm::sqrt(s[best] / s[j]) * libm::exp(-0.5 * (d2 - d2_best))
             };
-            total += w[j];
         }
-        axis.mu = if total > 0.0 && total.is_finite() {
-            w.map(|wj| wj / total)
-        } else {
-            c
-        };
+        axis.mu = normalised(w, c);
         (axis.position(), Provenance::Filtered)
     }
 }

@@ -62,6 +62,41 @@ impl<const N: usize, const M: usize> AxisEntry<N, M> {
     const fn measured(&self) -> bool {
         matches!(self.flag, Provenance::Measured | Provenance::Filtered)
     }
+
+    /// This step's state in the backward pass: smoothed from `next`, the state of the following step, where
+    /// that step predicted from this one (`xs = b + C xs_next`), else the filtered estimate (the newest step, or
+    /// the last of a segment).
+    fn backward(&self, next: Option<&Backward<N>>) -> Backward<N> {
+        let (xs, later_measured) = match next {
+            Some(n) if self.linked_next => (self.b + self.c * n.xs, n.later_measured || n.measured),
+            _ => (self.x, false),
+        };
+        Backward {
+            xs,
+            later_measured,
+            measured: self.measured(),
+        }
+    }
+
+    /// The smoothed position and flag of this step in backward state `state` (`NaN` flagged missing without
+    /// a forward state).
+    fn output(&self, state: &Backward<N>) -> (f64, Provenance) {
+        if self.flag == Provenance::Missing {
+            (f64::NAN, Provenance::Missing)
+        } else {
+            (state.xs[0], smoothed_flag(self.flag, state.later_measured))
+        }
+    }
+}
+
+/// The backward pass's state at one step of one coordinate.
+#[derive(Debug, Clone, Copy)]
+struct Backward<const N: usize> {
+    xs: SVector<f64, N>,
+    // Whether a later step of the same segment used a measurement.
+    later_measured: bool,
+    // Whether this step did.
+    measured: bool,
 }
 
 /// The filter's combined estimate of the step it just made, at `t_ns`.
@@ -241,32 +276,13 @@ impl<const N: usize, const M: usize, const CAP: usize> ImmFixedLag<N, M, CAP> {
     fn smooth_oldest(&mut self) -> PointSample {
         let mut xyz = [f64::NAN; 3];
         let mut flag = Provenance::Measured;
-        let newest = &self.ring[self.slot(self.lag)];
         for (a, out) in xyz.iter_mut().enumerate() {
-            let mut next_measured = newest.axes[a].measured();
-            let mut xs = newest.axes[a].x;
-            let mut later_measured = false;
-            let mut axis_flag = Provenance::Missing;
-            *out = f64::NAN;
+            let mut state = self.ring[self.slot(self.lag)].axes[a].backward(None);
             for i in (0..self.lag).rev() {
-                let e = &self.ring[self.slot(i)].axes[a];
-                if e.flag == Provenance::Missing {
-                    later_measured = false;
-                    *out = f64::NAN;
-                    axis_flag = Provenance::Missing;
-                } else {
-                    if e.linked_next {
-                        later_measured |= next_measured;
-                        xs = e.b + e.c * xs;
-                    } else {
-                        later_measured = false;
-                        xs = e.x;
-                    }
-                    *out = xs[0];
-                    axis_flag = smoothed_flag(e.flag, later_measured);
-                }
-                next_measured = e.measured();
+                state = self.ring[self.slot(i)].axes[a].backward(Some(&state));
             }
+            let axis_flag;
+            (*out, axis_flag) = self.ring[self.head].axes[a].output(&state);
             self.last_axis_flags[a] = axis_flag;
             if distrust(axis_flag) > distrust(flag) {
                 flag = axis_flag;
@@ -308,7 +324,7 @@ mod offline {
     use super::{Entry, entry_of, link};
     use crate::kalman::imm::{Imm, ImmParams};
     use crate::kalman::linear::distrust;
-    use crate::kalman::rts::{RtsError, smoothed_flag};
+    use crate::kalman::rts::RtsError;
     use crate::{PointFilter, Provenance};
 
     /// The IMM-smoothed sequence of one point, frame by frame (see [`imm_smooth`]).
@@ -366,28 +382,12 @@ mod offline {
         let mut positions = alloc::vec![[f64::NAN; 3]; n];
         let mut axis_flags = alloc::vec![[Provenance::Missing; 3]; n];
         for a in 0..3 {
-            let mut xs = None;
-            let mut later_measured = false;
+            let mut next = None;
             for k in (0..n).rev() {
                 let e = &entries[k].axes[a];
-                if e.flag == Provenance::Missing {
-                    xs = None;
-                    later_measured = false;
-                    continue;
-                }
-                let smoothed = match xs {
-                    Some(next) if e.linked_next => {
-                        later_measured |= entries[k + 1].axes[a].measured();
-                        e.b + e.c * next
-                    }
-                    _ => {
-                        later_measured = false;
-                        e.x
-                    }
-                };
-                positions[k][a] = smoothed[0];
-                axis_flags[k][a] = smoothed_flag(e.flag, later_measured);
-                xs = Some(smoothed);
+                let state = e.backward(next.as_ref());
+                (positions[k][a], axis_flags[k][a]) = e.output(&state);
+                next = Some(state);
             }
         }
         let flags = axis_flags
