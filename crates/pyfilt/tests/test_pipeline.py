@@ -88,6 +88,30 @@ def test_offline_pipeline_reports_lookahead_and_refuses_update() -> None:
     assert np.isfinite(out).all()
 
 
+def test_offline_imm_smoother_is_offline_only_and_beats_a_short_lag() -> None:
+    rng = np.random.default_rng(3)
+    clean = skeleton(400, seed=3)
+    x = clean + rng.uniform(-0.05, 0.05, clean.shape)
+    x[200:205, 1, :] = np.nan
+    imm = '[[stage]]\nkind = "imm"\nmeasurement_std = 0.03\nbandwidths_hz = [2, 10]\n'
+    offline = skelfilt.Pipeline.from_toml(imm + "offline = true\n", rate=100.0)
+    assert offline.lookahead is None
+    with pytest.raises(ValueError, match="offline"):
+        offline.update(x[0])
+    y, flags = offline.run(x, return_flags=True)
+    fixed_lag = skelfilt.Pipeline.from_toml(imm + "lag = 1\n", rate=100.0).run(x)
+
+    def error(a: np.ndarray) -> float:
+        return float(np.nanmean(np.linalg.norm(a - clean, axis=-1)))
+
+    assert error(y) < 0.8 * error(fixed_lag)
+    assert error(fixed_lag) < 0.6 * error(x)
+    # The gap is bridged and flagged filled (code 2); the measured samples are filtered (code 1).
+    assert np.isfinite(y[200:205, 1]).all()
+    assert (flags[200:205, 1] == 2).all()
+    assert (flags[:200, 0] == 1).all()
+
+
 def test_presets_are_listed() -> None:
     names = [n for n, _ in skelfilt.Pipeline.presets()]
     assert {"pose2sim", "biomech", "kinect", "mediapipe", "kalman"} <= set(names)
