@@ -2425,24 +2425,12 @@ fn point_track(m: &Motion, j: usize) -> (Vec<[f64; 3]>, Option<Vec<f64>>) {
     (xyz, conf)
 }
 
-/// Wraps a per-point smoother `f(timestamps, xyz, confidence)` as an offline operation over every point.
+/// Wraps a per-point smoother `f(timestamps, xyz, confidence)` with one flag per frame as an offline operation
+/// over every point (the frame's flag on each coordinate).
 fn rts_op<E: core::fmt::Display>(
     f: impl Fn(&[i64], &[[f64; 3]], Option<&[f64]>) -> Result<PointTrack, E> + Send + 'static,
 ) -> OfflineOp {
-    Box::new(move |m: &mut Motion, _: &mut StageCounters| {
-        let (frames, points) = (m.frames(), m.points());
-        let times = m.timestamps_ns().to_vec();
-        for j in 0..points {
-            let (xyz, conf) = point_track(m, j);
-            let (out, flags) =
-                f(&times, &xyz, conf.as_deref()).map_err(|e| format!("point `{}`: {e}", m.names()[j]))?;
-            let (pos, prov) = m.positions_and_provenance_mut();
-            for t in 0..frames {
-                let i = (t * points + j) * 3;
-                pos[i..i + 3].copy_from_slice(&out[t]);
-                prov[i..i + 3].fill(flags[t]);
-            }
-        }
-        Ok(())
+    axis_track_op(move |t, xyz, conf| {
+        f(t, xyz, conf).map(|(out, flags)| (out, flags.into_iter().map(|f| [f; 3]).collect()))
     })
 }
