@@ -96,6 +96,7 @@ def test_offline_imm_smoother_is_offline_only_and_beats_a_short_lag() -> None:
     imm = '[[stage]]\nkind = "imm"\nmeasurement_std = 0.03\nbandwidths_hz = [2, 10]\n'
     offline = skelfilt.Pipeline.from_toml(imm + "offline = true\n", rate=100.0)
     assert offline.lookahead is None
+    assert skelfilt.Pipeline.preset("imm_offline", rate=100.0).lookahead is None
     with pytest.raises(ValueError, match="offline"):
         offline.update(x[0])
     y, flags = offline.run(x, return_flags=True)
@@ -114,7 +115,7 @@ def test_offline_imm_smoother_is_offline_only_and_beats_a_short_lag() -> None:
 
 def test_presets_are_listed() -> None:
     names = [n for n, _ in skelfilt.Pipeline.presets()]
-    assert {"pose2sim", "biomech", "kinect", "mediapipe", "kalman"} <= set(names)
+    assert {"pose2sim", "biomech", "kinect", "mediapipe", "kalman", "imm", "imm_smoother", "imm_offline"} <= set(names)
 
 
 BUTTER = {"cutoff_hz": 5.0, "order": 4, "zero_phase": True}

@@ -61,6 +61,11 @@ pub const PRESETS: &[Preset] = &[
         summary: "the imm filter as a fixed-lag smoother: 10 frames of look-ahead, 2 % outliers expected",
         toml: preset_file!("imm_smoother"),
     },
+    Preset {
+        name: "imm_offline",
+        summary: "the imm filter smoothed over the whole recording (offline), 2 % outliers expected",
+        toml: preset_file!("imm_offline"),
+    },
 ];
 
 impl Preset {
