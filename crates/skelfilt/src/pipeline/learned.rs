@@ -83,19 +83,10 @@ pub struct DictionaryConfig {
 /// Why `lowdim_kalman` with `smooth = true` is offline.
 pub(crate) const SMOOTH_REASON: &str = "the RTS smoother's backward pass starts at the end of the recording; set `smooth = false` for the causal filter";
 
-/// A [`PipelineError::Stage`] of this stage.
-fn stage_error(ctx: &BuildContext<'_>, kind: &'static str, message: String) -> PipelineError {
-    PipelineError::Stage {
-        stage: ctx.stage,
-        kind,
-        message,
-    }
-}
-
 /// Reads a model file.
 fn read_model(path: &str, ctx: &BuildContext<'_>, kind: &'static str) -> Result<String, PipelineError> {
     std::fs::read_to_string(Path::new(path))
-        .map_err(|e| stage_error(ctx, kind, format!("cannot read model `{path}`: {e}")))
+        .map_err(|e| ctx.stage_error(kind, format!("cannot read model `{path}`: {e}")))
 }
 
 /// Checks that a model trained for `points` (`dim` values per frame) fits the data's layout.
@@ -119,9 +110,7 @@ fn check_layout(
     } else {
         format!("{} points: {}", points.len(), points.join(", "))
     };
-    Err(stage_error(
-        ctx,
-        kind,
+    Err(ctx.stage_error(kind,
         format!(
             "model `{path}` was trained on a different point layout: expected {expected}; found {} points: {}",
             ctx.names.len(),
@@ -256,7 +245,7 @@ pub(crate) fn build_lowdim(
     no_overrides(spec, ctx, kind)?;
     let text = read_model(&c.model, ctx, kind)?;
     let model = LowDimModel::from_json(&text)
-        .map_err(|e| stage_error(ctx, kind, format!("model `{}`: {e}", c.model)))?;
+        .map_err(|e| ctx.stage_error(kind, format!("model `{}`: {e}", c.model)))?;
     check_layout(model.points(), model.dim(), &c.model, ctx, kind)?;
     let max_gap = c.max_gap.map_or(10, |s| s.frames(ctx.rate_hz) as usize);
     let params = LowDimFilterParams::new(
@@ -308,7 +297,7 @@ pub(crate) fn build_dictionary(
     no_overrides(spec, ctx, kind)?;
     let text = read_model(&c.model, ctx, kind)?;
     let model = DictionaryModel::from_json(&text)
-        .map_err(|e| stage_error(ctx, kind, format!("model `{}`: {e}", c.model)))?;
+        .map_err(|e| ctx.stage_error(kind, format!("model `{}`: {e}", c.model)))?;
     let dim = model.dictionary().dim();
     check_layout(model.points(), dim, &c.model, ctx, kind)?;
     let coder = DictionaryFilter::new(model, c.sparsity, c.keep_observed)

@@ -200,6 +200,15 @@ impl BuildContext<'_> {
         }
     }
 
+    /// A [`PipelineError::Stage`] for this stage.
+    pub(crate) fn stage_error(&self, kind: &'static str, message: impl Into<String>) -> PipelineError {
+        PipelineError::Stage {
+            stage: self.stage,
+            kind,
+            message: message.into(),
+        }
+    }
+
     /// A [`PipelineError::Param`] for this stage.
     pub(crate) fn param_error(
         &self,

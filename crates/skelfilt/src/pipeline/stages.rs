@@ -968,13 +968,11 @@ fn imm_stage<const N: usize, const M: usize>(
         unreachable!("an imm stage's config")
     };
     if c.offline && (c.lag > 0 || c.constrain.is_some()) {
-        return Err(PipelineError::Stage {
-            stage: ctx.stage,
-            kind: spec.config.kind(),
-            message: "`offline = true` is the smoother over the whole recording: it takes neither `lag` (the online \
-                      smoother's look-ahead) nor `constrain` (put a `bones` stage after it)"
-                .to_owned(),
-        });
+        return Err(ctx.stage_error(
+            spec.config.kind(),
+            "`offline = true` is the smoother over the whole recording: it takes neither `lag` (the online \
+             smoother's look-ahead) nor `constrain` (put a `bones` stage after it)",
+        ));
     }
     if c.offline {
         return offline_per_point(spec, ctx, |cfg, ctx| {
@@ -988,13 +986,11 @@ fn imm_stage<const N: usize, const M: usize>(
         });
     }
     if c.lag > 0 && c.constrain.is_some() {
-        return Err(PipelineError::Stage {
-            stage: ctx.stage,
-            kind: spec.config.kind(),
-            message: "`constrain` feeds the projection back into a causal filter; with `lag`, put a `bones` stage \
-                      after the smoother instead (on the shared recordings the feedback made the smoothed output worse)"
-                .to_owned(),
-        });
+        return Err(ctx.stage_error(
+            spec.config.kind(),
+            "`constrain` feeds the projection back into a causal filter; with `lag`, put a `bones` stage after the \
+             smoother instead (on the shared recordings the feedback made the smoothed output worse)",
+        ));
     }
     if c.lag > 0 {
         return point_stage(spec, ctx, |cfg, ctx| {
@@ -1360,11 +1356,7 @@ fn given_pairs_stage(
     lengths: &LengthSource,
 ) -> Result<Built, PipelineError> {
     let kind = spec.config.kind();
-    let fail = |message: String| PipelineError::Stage {
-        stage: ctx.stage,
-        kind,
-        message,
-    };
+    let fail = |message: String| ctx.stage_error(kind, message);
     let (points, sweeps) = (ctx.names.len(), c.sweeps);
     let pairs = resolve_given_pairs(ctx, kind, &c.given_pairs)
         .ok_or_else(|| fail("`pairs = \"given\"` needs `given_pairs`".to_owned()))??;
@@ -1384,11 +1376,7 @@ fn given_pairs_stage(
 /// Builds a `bones` stage.
 fn bones_stage(c: &BonesConfig, spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Built, PipelineError> {
     let kind = spec.config.kind();
-    let fail = |message: String| PipelineError::Stage {
-        stage: ctx.stage,
-        kind,
-        message,
-    };
+    let fail = |message: String| ctx.stage_error(kind, message);
     if let Some(point) = spec.points.keys().next() {
         return Err(ctx.param_error(
             kind,
@@ -1767,11 +1755,7 @@ fn rigid_feedback_stage<F: AxisFilter>(
     ctx: &BuildContext<'_>,
 ) -> Result<RigidFeedbackStage<F>, PipelineError> {
     let kind = spec.config.kind();
-    let fail = |message: String| PipelineError::Stage {
-        stage: ctx.stage,
-        kind,
-        message,
-    };
+    let fail = |message: String| ctx.stage_error(kind, message);
     if matches!(&spec.config, StageConfig::Kalman(k) if k.pass_through) {
         return Err(fail(
             "`constrain` feeds the projection back into the filter's state; it cannot go with `pass_through`"
@@ -2031,11 +2015,10 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                 .iter()
                 .find(|(_, c)| !matches!(c, StageConfig::Kalman(o) if o.filter.order == k.filter.order))
             {
-                return Err(PipelineError::Stage {
-                    stage: ctx.stage,
+                return Err(ctx.stage_error(
                     kind,
-                    message: format!("point `{p}` overrides `order`; one Kalman stage has one order"),
-                });
+                    format!("point `{p}` overrides `order`; one Kalman stage has one order"),
+                ));
             }
             match k.filter.order {
                 0 => kalman_stage::<1>(spec, ctx),
@@ -2053,13 +2036,10 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                     !matches!(c, StageConfig::FixedLag(o) if o.filter.order == f.filter.order && o.lag == f.lag)
                 })
             {
-                return Err(PipelineError::Stage {
-                    stage: ctx.stage,
+                return Err(ctx.stage_error(
                     kind,
-                    message: format!(
-                        "point `{p}` overrides `order` or `lag`; one fixed-lag stage has one of each"
-                    ),
-                });
+                    format!("point `{p}` overrides `order` or `lag`; one fixed-lag stage has one of each"),
+                ));
             }
             match f.filter.order {
                 0 => fixed_lag_stage!(spec, ctx, 1, f.lag),
@@ -2079,18 +2059,14 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
                 other => Err(kalman_order_error(other)),
             }
         }),
-        StageConfig::Rts(c) if c.constrain.is_some() => Err(PipelineError::Stage {
-            stage: ctx.stage,
+        StageConfig::Rts(c) if c.constrain.is_some() => Err(ctx.stage_error(
             kind,
-            message: "`constrain` is a `kalman` option; offline, follow the smoother with a `bones` stage"
-                .to_owned(),
-        }),
-        StageConfig::Rts(c) if c.pass_through => Err(PipelineError::Stage {
-            stage: ctx.stage,
+            "`constrain` is a `kalman` option; offline, follow the smoother with a `bones` stage",
+        )),
+        StageConfig::Rts(c) if c.pass_through => Err(ctx.stage_error(
             kind,
-            message: "`pass_through` is a `kalman` option; the RTS smoother outputs smoothed states"
-                .to_owned(),
-        }),
+            "`pass_through` is a `kalman` option; the RTS smoother outputs smoothed states",
+        )),
         StageConfig::Rts(_) => offline_per_point(spec, ctx, |cfg, ctx| {
             let StageConfig::Rts(c) = cfg else { unreachable!() };
             let c = c.filter.clone();
