@@ -313,11 +313,11 @@ fn the_smoother_beats_the_kalman_fixed_lag_smoother_at_the_survey_rate() {
     let truth = tennis_serve();
     let fixed_lag = "[[stage]]\nkind = \"fixed_lag\"\nlag = 20\norder = 1\nmeasurement_std = 0.058\n\
                      bandwidth_hz = 8\ngate_probability = 0.999\nper_coordinate = true\n";
-    let imm = "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\nlag = 20\n";
+    let imm = format!("{IMM}lag = 20\n");
     for (kind, seed) in [(NoiseKind::Lej, 3), (NoiseKind::Hej, 4)] {
         let noisy = corrupt(&truth, kind, &NoiseParams::default(), seed);
         let kalman = mpjpe(&run(fixed_lag, &noisy), &truth);
-        let plain = mpjpe(&run(imm, &noisy), &truth);
+        let plain = mpjpe(&run(&imm, &noisy), &truth);
         let mixed = mpjpe(
             &run(&format!("{imm}outlier_probability = 0.02\n"), &noisy),
             &truth,
