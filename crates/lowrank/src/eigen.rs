@@ -28,6 +28,13 @@ const FAER_ABOVE: usize = 32;
 /// and JAMA.) Backward stable: the computed pairs are exact for a matrix within a few `eps ||A||_2` of `A`. For
 /// the 20 x 20 Gram matrix of a 20-frame window it is several times faster than a general-size dense solver,
 /// whose blocking pays off only for larger matrices.
+///
+/// [`SymmetricEigen::decompose_values`] and [`SymmetricEigen::leading_vectors`] run inside
+/// `pulp::Arch::dispatch`, compiled for the best instruction set the CPU offers (AVX2 and FMA on x86-64 where
+/// present, the baseline otherwise): the rotations and Householder updates over columns are vectorised there.
+/// Rust neither fuses nor reorders floating-point operations, so every instruction set gives the same bits
+/// (tested); the dispatch made the streaming pushes of SVT, SoftImpute and RPCA 1.3 to 2.5 times faster
+/// (`docs/lowrank.md`).
 #[derive(Debug)]
 pub(crate) struct SymmetricEigen {
     n: usize,
@@ -83,6 +90,48 @@ impl Blocked {
             values: Diag::zeros(n),
             mem: MemBuffer::new(req),
         }
+    }
+}
+
+/// [`SymmetricEigen::decompose_values`] as a [`pulp::WithSimd`] operation: `pulp::Arch::dispatch` runs it inside a
+/// function compiled for the best instruction set the CPU has (AVX2 and FMA on x86-64 where present), and the
+/// `#[inline(always)]` chain below it compiles the whole decomposition there. (A closure would not do: its body
+/// is not inlined into the dispatching function, and stays compiled for the baseline.) No operation is
+/// reordered: the results are the same on every instruction set.
+struct DecomposeValues<'e, 'a> {
+    eigen: &'e mut SymmetricEigen,
+    a: MatRef<'a, f64>,
+}
+
+impl pulp::WithSimd for DecomposeValues<'_, '_> {
+    type Output = Result<(), LowRankError>;
+
+    #[expect(
+        clippy::inline_always,
+        reason = "must be inlined into the dispatched function to get its features"
+    )]
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+        self.eigen.decompose_values_in(self.a)
+    }
+}
+
+/// [`SymmetricEigen::leading_vectors`] as a [`pulp::WithSimd`] operation (see [`DecomposeValues`]).
+struct LeadingVectors<'e> {
+    eigen: &'e mut SymmetricEigen,
+    count: usize,
+}
+
+impl pulp::WithSimd for LeadingVectors<'_> {
+    type Output = Result<(), LowRankError>;
+
+    #[expect(
+        clippy::inline_always,
+        reason = "must be inlined into the dispatched function to get its features"
+    )]
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
+        self.eigen.leading_vectors_in(self.count)
     }
 }
 
@@ -156,6 +205,17 @@ impl SymmetricEigen {
     /// If `a` is not `n x n`.
     #[track_caller]
     pub(crate) fn decompose_values(&mut self, a: MatRef<'_, f64>) -> Result<(), LowRankError> {
+        pulp::Arch::new().dispatch(DecomposeValues { eigen: self, a })
+    }
+
+    /// [`SymmetricEigen::decompose_values`] inlined into the instruction set [`pulp::Arch`] dispatched to.
+    #[expect(
+        clippy::inline_always,
+        reason = "compiled once per instruction set inside `pulp::Arch::dispatch`"
+    )]
+    #[inline(always)]
+    #[track_caller]
+    fn decompose_values_in(&mut self, a: MatRef<'_, f64>) -> Result<(), LowRankError> {
         let n = self.n;
         assert!(a.nrows() == n && a.ncols() == n, "eigen workspace shape mismatch");
         if n == 0 {
@@ -201,6 +261,16 @@ impl SymmetricEigen {
     /// # Errors
     /// [`LowRankError::SvdNotConverged`] when that full decomposition does not converge.
     pub(crate) fn leading_vectors(&mut self, count: usize) -> Result<(), LowRankError> {
+        pulp::Arch::new().dispatch(LeadingVectors { eigen: self, count })
+    }
+
+    /// [`SymmetricEigen::leading_vectors`] inlined into the instruction set [`pulp::Arch`] dispatched to.
+    #[expect(
+        clippy::inline_always,
+        reason = "compiled once per instruction set inside `pulp::Arch::dispatch`"
+    )]
+    #[inline(always)]
+    fn leading_vectors_in(&mut self, count: usize) -> Result<(), LowRankError> {
         let n = self.n;
         let count = count.min(n);
         if count == 0 {
@@ -256,6 +326,11 @@ impl SymmetricEigen {
     }
 
     /// Inverse iteration for the `count` largest eigenvalues into `w`; `false` when a residual is not accepted.
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn inverse_iteration(&mut self, count: usize) -> bool {
         let n = self.n;
         let mut norm = 0.0_f64;
@@ -336,6 +411,11 @@ impl SymmetricEigen {
     }
 
     /// `w[:, j] = Q x`, with `Q` in `v`.
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn back_transform(&mut self, j: usize) {
         let n = self.n;
         let out = &mut self.w[j * n..(j + 1) * n];
@@ -349,6 +429,11 @@ impl SymmetricEigen {
     }
 
     /// LU factors of `T - lambda I` with partial pivoting (`dgttrf`), pivots below `floor` raised to it.
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn factor(&mut self, lambda: f64, floor: f64) {
         let n = self.n;
         let lu = &mut self.lu;
@@ -392,6 +477,11 @@ impl SymmetricEigen {
     }
 
     /// Solves `(T - lambda I) z = x` in place with the factors of [`SymmetricEigen::factor`] (`dgtts2`).
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn solve(&mut self) {
         let n = self.n;
         let (lu, b) = (&self.lu, &mut self.x);
@@ -419,10 +509,16 @@ impl SymmetricEigen {
         clippy::many_single_char_names,
         reason = "the Handbook's names, kept to follow the reference"
     )]
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn tridiagonalise(&mut self) {
         let n = self.n;
         let (v, d, e) = (&mut self.v, &mut self.d, &mut self.e);
-        // V[r][c] lives at v[c n + r].
+        // V[r][c] lives at v[c n + r]: column c is the slice v[c n .. (c + 1) n]. The inner loops run over
+        // column slices (no bounds checks, vectorisable updates); every sum keeps the Handbook's order.
         let at = |r: usize, c: usize| c * n + r;
         for j in 0..n {
             d[j] = v[at(n - 1, j)];
@@ -457,11 +553,11 @@ impl SymmetricEigen {
                 for j in 0..i {
                     let f = d[j];
                     v[at(j, i)] = f;
+                    let col = &v[at(j + 1, j)..at(i, j)];
                     let mut g = e[j] + v[at(j, j)] * f;
-                    for k in j + 1..i {
-                        let vkj = v[at(k, j)];
-                        g += vkj * d[k];
-                        e[k] += vkj * f;
+                    for ((&vkj, &dk), ek) in col.iter().zip(&d[j + 1..i]).zip(&mut e[j + 1..i]) {
+                        g += vkj * dk;
+                        *ek += vkj * f;
                     }
                     e[j] = g;
                 }
@@ -476,8 +572,9 @@ impl SymmetricEigen {
                 }
                 for j in 0..i {
                     let (f, g) = (d[j], e[j]);
-                    for k in j..i {
-                        v[at(k, j)] -= f * e[k] + g * d[k];
+                    let col = &mut v[at(j, j)..at(i, j)];
+                    for ((vkj, &ek), &dk) in col.iter_mut().zip(&e[j..i]).zip(&d[j..i]) {
+                        *vkj -= f * ek + g * dk;
                     }
                     d[j] = v[at(i - 1, j)];
                     v[at(i, j)] = 0.0;
@@ -491,16 +588,20 @@ impl SymmetricEigen {
             v[at(i, i)] = 1.0;
             let h = d[i + 1];
             if h != 0.0 {
-                for k in 0..=i {
-                    d[k] = v[at(k, i + 1)] / h;
+                // Columns 0..=i before column i + 1.
+                let (left, right) = v.split_at_mut((i + 1) * n);
+                let next = &right[..=i];
+                for (dk, &vk) in d[..=i].iter_mut().zip(next) {
+                    *dk = vk / h;
                 }
                 for j in 0..=i {
+                    let col = &mut left[j * n..=j * n + i];
                     let mut g = 0.0;
-                    for k in 0..=i {
-                        g += v[at(k, i + 1)] * v[at(k, j)];
+                    for (&a, &b) in next.iter().zip(col.iter()) {
+                        g += a * b;
                     }
-                    for k in 0..=i {
-                        v[at(k, j)] -= g * d[k];
+                    for (vkj, &dk) in col.iter_mut().zip(&d[..=i]) {
+                        *vkj -= g * dk;
                     }
                 }
             }
@@ -526,6 +627,11 @@ impl SymmetricEigen {
         clippy::too_many_lines,
         reason = "one algorithm (tql1/tql2), kept in the reference's shape"
     )]
+    #[expect(
+        clippy::inline_always,
+        reason = "inlined into the dispatched callers (see `decompose_values`)"
+    )]
+    #[inline(always)]
     fn ql(&mut self, vectors: bool) -> Result<(), LowRankError> {
         let n = self.n;
         let (v, d, e) = (&mut self.v, &mut self.d, &mut self.e);
@@ -737,6 +843,41 @@ mod tests {
             assert!((ours - theirs).abs() < 1e-12 * norm, "{ours} vs faer {theirs}");
         }
         eig.from_w
+    }
+
+    /// The decomposition compiled for the baseline instruction set (`pulp::Scalar`) and the one `pulp::Arch`
+    /// dispatches to (AVX2 and FMA on this kind of machine) agree bit for bit: values and vectors, by inverse
+    /// iteration (3 vectors) and by the full QL (15), at the orders the windows use.
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        use pulp::Simd;
+        for (n, count) in [(20, 3), (20, 15), (9, 2), (32, 20)] {
+            let a = gram(n, 7 + n as u64, None);
+            let mut dispatched = SymmetricEigen::new(n);
+            let mut baseline = SymmetricEigen::new(n);
+            dispatched.decompose_values(a.as_ref()).expect("converges");
+            dispatched.leading_vectors(count).expect("vectors");
+            pulp::Scalar::new()
+                .vectorize(super::DecomposeValues {
+                    eigen: &mut baseline,
+                    a: a.as_ref(),
+                })
+                .expect("converges");
+            pulp::Scalar::new()
+                .vectorize(super::LeadingVectors {
+                    eigen: &mut baseline,
+                    count,
+                })
+                .expect("vectors");
+            let bits = |e: &SymmetricEigen| {
+                let mut b: Vec<u64> = e.values().iter().map(|v| v.to_bits()).collect();
+                for j in n - count..n {
+                    b.extend((0..n).map(|i| e.vector(i, j).to_bits()));
+                }
+                b
+            };
+            assert_eq!(bits(&dispatched), bits(&baseline), "n = {n}, count = {count}");
+        }
     }
 
     #[test]

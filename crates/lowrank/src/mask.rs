@@ -93,6 +93,16 @@ impl Mask {
         self.observed[col * self.rows + row] = observed;
     }
 
+    /// Column `col` of the mask (one flag per row).
+    ///
+    /// # Panics
+    /// If `col` is out of bounds.
+    #[inline]
+    #[track_caller]
+    pub(crate) fn column(&self, col: usize) -> &[bool] {
+        &self.observed[col * self.rows..(col + 1) * self.rows]
+    }
+
     /// Number of observed entries.
     pub fn count_observed(&self) -> usize {
         self.observed.iter().filter(|&&o| o).count()

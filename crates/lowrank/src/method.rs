@@ -1,7 +1,7 @@
 //! What every windowed method shares: stopping rules, the solve report and the [`WindowMethod`] trait.
 
 use faer::reborrow::ReborrowMut;
-use faer::{MatMut, MatRef};
+use faer::{Mat, MatMut, MatRef};
 
 use crate::error::check;
 use crate::{LowRankError, Mask};
@@ -164,6 +164,37 @@ pub(crate) fn keep_observed(data: MatRef<'_, f64>, mask: &Mask, out: MatMut<'_, 
             }
         }
     }
+}
+
+/// `out = P_Omega(data)`: the observed entries, zero elsewhere (`out` an owned workspace matrix, so that the
+/// iterations read contiguous columns).
+///
+/// # Panics
+/// On a shape mismatch.
+#[track_caller]
+pub(crate) fn fill_observed(data: MatRef<'_, f64>, mask: &Mask, out: &mut Mat<f64>) {
+    assert!(
+        out.nrows() == data.nrows() && out.ncols() == data.ncols(),
+        "workspace shape mismatch"
+    );
+    for j in 0..data.ncols() {
+        let source = data.col(j);
+        for ((d, &m), i) in out.col_as_slice_mut(j).iter_mut().zip(mask.column(j)).zip(0..) {
+            *d = if m { source[i] } else { 0.0 };
+        }
+    }
+}
+
+/// Column `j` of a matrix whose columns are contiguous (a workspace's own matrices, `Mat`s or views of them).
+///
+/// # Panics
+/// If the rows of `m` are not contiguous (not reached: only workspace matrices are passed).
+#[track_caller]
+pub(crate) fn column(m: MatRef<'_, f64>, j: usize) -> &[f64] {
+    m.col(j)
+        .try_as_col_major()
+        .expect("workspace matrices have contiguous columns")
+        .as_slice()
 }
 
 /// `dst = P_Omega(data) + P_Omega^perp(fill)`.

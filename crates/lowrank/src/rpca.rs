@@ -1,7 +1,6 @@
 //! Robust PCA by principal component pursuit, solved with the inexact augmented Lagrange multiplier method of
 //! Lin, Chen & Ma (2010), with missing entries.
 
-use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
 use crate::error::check;
@@ -102,6 +101,10 @@ pub struct RpcaWorkspace {
     sparse: Mat<f64>,
     dual: Mat<f64>,
     work: Mat<f64>,
+    /// `P_Omega(D)`: the observed entries, zero elsewhere (contiguous columns for the iteration's loops).
+    observed: Mat<f64>,
+    /// The low-rank iterate `A_k`, copied to the caller's estimate at the end of a solve.
+    low_rank: Mat<f64>,
     mu0: f64,
 }
 
@@ -118,6 +121,8 @@ impl RpcaWorkspace {
             sparse: Mat::zeros(rows, cols),
             dual: Mat::zeros(rows, cols),
             work: Mat::zeros(rows, cols),
+            observed: Mat::zeros(rows, cols),
+            low_rank: Mat::zeros(rows, cols),
             mu0: 0.0,
         })
     }
@@ -140,115 +145,53 @@ impl RpcaWorkspace {
         self.solve(data, mask, low_rank, false)
     }
 
-    /// The sparse part `E` of the last solve (0 on missing entries).
-    pub fn sparse(&self) -> MatRef<'_, f64> {
-        self.sparse.as_ref()
-    }
-}
-
-fn shrink(x: f64, t: f64) -> f64 {
-    if x > t {
-        x - t
-    } else if x < -t {
-        x + t
-    } else {
-        0.0
-    }
-}
-
-impl WindowMethod for RpcaWorkspace {
-    type Params = RpcaParams;
-
-    fn with_shape(rows: usize, cols: usize, params: &RpcaParams) -> Result<Self, LowRankError> {
-        Self::new(rows, cols, params)
-    }
-
-    #[track_caller]
-    fn solve(
-        &mut self,
-        data: MatRef<'_, f64>,
-        mask: &Mask,
-        estimate: MatMut<'_, f64>,
-        warm: bool,
-    ) -> Result<Solution, LowRankError> {
-        let mut a = estimate;
-        let (rows, cols) = (data.nrows(), data.ncols());
-        assert!(a.nrows() == rows && a.ncols() == cols, "estimate shape mismatch");
-        mask.validate(data)?;
-        let d = |i: usize, j: usize| if mask.get(i, j) { data[(i, j)] } else { 0.0 };
-        let observed = mask.count_observed() as f64 / (rows * cols) as f64;
-        let lambda = self
-            .params
-            .lambda
-            .unwrap_or(1.0 / (observed * rows.max(cols) as f64).sqrt());
-        let d_norm = frobenius_masked(data, mask);
-        if d_norm == 0.0 {
-            a.fill(0.0);
-            self.sparse.fill(0.0);
-            return Ok(Solution {
-                iterations: 0,
-                residual: 0.0,
-                rank: 0,
-            });
-        }
-        if !warm || self.mu0 == 0.0 {
-            let mut inf = 0.0_f64;
-            for j in 0..cols {
-                for i in 0..rows {
-                    self.work[(i, j)] = d(i, j);
-                    inf = inf.max(d(i, j).abs());
-                }
-            }
-            self.svd.compute(self.work.as_ref())?;
-            let spectral = self.svd.values()[0];
-            let scale = spectral.max(inf / lambda);
-            for j in 0..cols {
-                for i in 0..rows {
-                    self.dual[(i, j)] = d(i, j) / scale;
-                }
-            }
-            self.sparse.fill(0.0);
-            a.fill(0.0);
-            self.mu0 = self.params.mu.unwrap_or(1.25 / spectral);
-        } else {
-            for j in 0..cols {
-                for i in 0..rows {
-                    if !mask.get(i, j) {
-                        self.dual[(i, j)] = 0.0;
-                    }
-                }
-            }
-        }
+    /// The iterations of the inexact ALM from the current `A`, `E`, `Y` and `mu_0` (see the type's docs).
+    fn iterate(&mut self, mask: &Mask, lambda: f64, d_norm: f64) -> Result<Solution, LowRankError> {
+        let cols = self.observed.ncols();
         let mu_max = self.mu0 * 1e7;
         let mut mu = self.mu0;
         let mut residual = f64::INFINITY;
         for iteration in 1..=self.params.stopping.max_iterations {
             let inv_mu = 1.0 / mu;
             for j in 0..cols {
-                for i in 0..rows {
+                let entries = self
+                    .work
+                    .col_as_slice_mut(j)
+                    .iter_mut()
+                    .zip(mask.column(j))
+                    .zip(self.observed.col_as_slice(j))
+                    .zip(self.sparse.col_as_slice(j))
+                    .zip(self.dual.col_as_slice(j))
+                    .zip(self.low_rank.col_as_slice(j));
+                for (((((w, &m), &d), &e), &y), &a) in entries {
                     // Off Omega, E = D - A_k + Y_k / mu (E is free there), so the argument is A_k itself.
-                    self.work[(i, j)] = if mask.get(i, j) {
-                        d(i, j) - self.sparse[(i, j)] + self.dual[(i, j)] * inv_mu
-                    } else {
-                        a[(i, j)]
-                    };
+                    *w = if m { d - e + y * inv_mu } else { a };
                 }
             }
-            let rank = self.svd.shrink(self.work.as_ref(), inv_mu, a.rb_mut())?;
+            let rank = self
+                .svd
+                .shrink(self.work.as_ref(), inv_mu, self.low_rank.as_mut())?;
             let mut sum = 0.0;
             for j in 0..cols {
-                for i in 0..rows {
-                    if mask.get(i, j) {
-                        let t = d(i, j) - a[(i, j)] + self.dual[(i, j)] * inv_mu;
-                        let e = shrink(t, lambda * inv_mu);
-                        self.sparse[(i, j)] = e;
-                        let r = d(i, j) - a[(i, j)] - e;
-                        self.dual[(i, j)] += mu * r;
+                let entries = self
+                    .sparse
+                    .col_as_slice_mut(j)
+                    .iter_mut()
+                    .zip(self.dual.col_as_slice_mut(j))
+                    .zip(mask.column(j))
+                    .zip(self.observed.col_as_slice(j))
+                    .zip(self.low_rank.col_as_slice(j));
+                for ((((e, y), &m), &d), &a) in entries {
+                    if m {
+                        let t = d - a + *y * inv_mu;
+                        *e = shrink(t, lambda * inv_mu);
+                        let r = d - a - *e;
+                        *y += mu * r;
                         sum += r * r;
                     } else {
                         // E is free off Omega: the constraint is met exactly and Y stays 0.
-                        self.sparse[(i, j)] = 0.0;
-                        self.dual[(i, j)] = 0.0;
+                        *e = 0.0;
+                        *y = 0.0;
                     }
                 }
             }
@@ -266,6 +209,98 @@ impl WindowMethod for RpcaWorkspace {
             iterations: self.params.stopping.max_iterations,
             residual,
         })
+    }
+
+    /// The sparse part `E` of the last solve (0 on missing entries).
+    pub fn sparse(&self) -> MatRef<'_, f64> {
+        self.sparse.as_ref()
+    }
+}
+
+/// The soft threshold `S_t(x) = sign(x) max(|x| - t, 0)`, written as one comparison and a select so that it
+/// compiles without a data-dependent branch (`x - (-t)` is `x + t` exactly, so the values are those of the
+/// two-sided form).
+#[inline]
+fn shrink(x: f64, t: f64) -> f64 {
+    if x.abs() > t { x - t.copysign(x) } else { 0.0 }
+}
+
+impl WindowMethod for RpcaWorkspace {
+    type Params = RpcaParams;
+
+    fn with_shape(rows: usize, cols: usize, params: &RpcaParams) -> Result<Self, LowRankError> {
+        Self::new(rows, cols, params)
+    }
+
+    #[track_caller]
+    fn solve(
+        &mut self,
+        data: MatRef<'_, f64>,
+        mask: &Mask,
+        estimate: MatMut<'_, f64>,
+        warm: bool,
+    ) -> Result<Solution, LowRankError> {
+        let mut estimate = estimate;
+        let (rows, cols) = (data.nrows(), data.ncols());
+        assert!(
+            estimate.nrows() == rows && estimate.ncols() == cols,
+            "estimate shape mismatch"
+        );
+        mask.validate(data)?;
+        crate::method::fill_observed(data, mask, &mut self.observed);
+        let observed = mask.count_observed() as f64 / (rows * cols) as f64;
+        let lambda = self
+            .params
+            .lambda
+            .unwrap_or(1.0 / (observed * rows.max(cols) as f64).sqrt());
+        let d_norm = frobenius_masked(data, mask);
+        if d_norm == 0.0 {
+            estimate.fill(0.0);
+            self.sparse.fill(0.0);
+            return Ok(Solution {
+                iterations: 0,
+                residual: 0.0,
+                rank: 0,
+            });
+        }
+        if !warm || self.mu0 == 0.0 {
+            let mut inf = 0.0_f64;
+            for j in 0..cols {
+                inf = self
+                    .observed
+                    .col_as_slice(j)
+                    .iter()
+                    .fold(inf, |m, v| m.max(v.abs()));
+            }
+            self.svd.compute(self.observed.as_ref())?;
+            let spectral = self.svd.values()[0];
+            let scale = spectral.max(inf / lambda);
+            for j in 0..cols {
+                for (y, &d) in self
+                    .dual
+                    .col_as_slice_mut(j)
+                    .iter_mut()
+                    .zip(self.observed.col_as_slice(j))
+                {
+                    *y = d / scale;
+                }
+            }
+            self.sparse.fill(0.0);
+            self.low_rank.fill(0.0);
+            self.mu0 = self.params.mu.unwrap_or(1.25 / spectral);
+        } else {
+            self.low_rank.copy_from(estimate.as_ref());
+            for j in 0..cols {
+                for (y, &m) in self.dual.col_as_slice_mut(j).iter_mut().zip(mask.column(j)) {
+                    if !m {
+                        *y = 0.0;
+                    }
+                }
+            }
+        }
+        let result = self.iterate(mask, lambda, d_norm);
+        estimate.copy_from(self.low_rank.as_ref());
+        result
     }
 
     fn seed_row(&mut self, dst: usize, src: usize, shift: usize) {

@@ -150,6 +150,10 @@ pub struct SvtWorkspace {
     z_prev: Mat<f64>,
     // The cone's scalar `s` (noisy SVT only).
     s: f64,
+    // `P_Omega(M)` (zero off Omega) and the iterate `X`, copied to the caller's estimate at the end of a solve:
+    // contiguous columns for the iteration's loops.
+    observed: Mat<f64>,
+    x: Mat<f64>,
 }
 
 impl SvtWorkspace {
@@ -165,6 +169,8 @@ impl SvtWorkspace {
             y: Mat::zeros(rows, cols),
             z_prev: buffer(params.accelerated, rows, cols),
             s: 0.0,
+            observed: Mat::zeros(rows, cols),
+            x: Mat::zeros(rows, cols),
         })
     }
 
@@ -300,33 +306,30 @@ impl WindowMethod for SvtWorkspace {
             });
         }
         self.start_dual(data, mask, tau, delta, observed_norm, warm)?;
-        let (svd, y, cone, z_prev) = (&mut self.svd, &mut self.y, &mut self.s, &mut self.z_prev);
+        method::fill_observed(data, mask, &mut self.observed);
+        self.x.copy_from(estimate.as_ref());
+        let (svd, y, cone, z_prev, observed) = (
+            &mut self.svd,
+            &mut self.y,
+            &mut self.s,
+            &mut self.z_prev,
+            &self.observed,
+        );
         let mut t = 1.0_f64; // t_k of the accelerated iteration
         if accelerated {
             z_prev.copy_from(y.as_ref());
         }
-        method::iterate(
+        let result = method::iterate(
             self.params.stopping,
             self.params.keep_observed,
             data,
             mask,
-            estimate,
+            self.x.as_mut(),
             |iteration, mut estimate| {
                 if iteration > 1 {
                     // Y^k = Y^{k-1} + delta P_Omega(M - X^k), with X^k the previous iteration's estimate
                     // (accelerated: Z^k = W^{k-1} + delta P_Omega(M - X^k), and <Z^k - W^{k-1}, Z^k - Z^{k-1}>).
-                    let mut agree = 0.0;
-                    for j in 0..cols {
-                        for i in 0..rows {
-                            if mask.get(i, j) {
-                                let step = delta * (data[(i, j)] - estimate[(i, j)]);
-                                y[(i, j)] += step;
-                                if accelerated {
-                                    agree += step * (y[(i, j)] - z_prev[(i, j)]);
-                                }
-                            }
-                        }
-                    }
+                    let agree = dual_step(y, z_prev, mask, observed, estimate.as_ref(), delta, accelerated);
                     if eps > 0.0 {
                         project_onto_cone(y.as_mut(), cone, delta * eps);
                     }
@@ -336,18 +339,12 @@ impl WindowMethod for SvtWorkspace {
                     }
                 }
                 let rank = svd.shrink(y.as_ref(), tau, estimate.rb_mut())?;
-                let mut sum = 0.0;
-                for j in 0..cols {
-                    for i in 0..rows {
-                        if mask.get(i, j) {
-                            let r = data[(i, j)] - estimate[(i, j)];
-                            sum += r * r;
-                        }
-                    }
-                }
+                let sum = observed_residual2(mask, observed, estimate.as_ref());
                 Ok(Step::new((sum.sqrt() - eps).max(0.0) / observed_norm, rank))
             },
-        )
+        );
+        estimate.copy_from(self.x.as_ref());
+        result
     }
 
     fn seed_row(&mut self, dst: usize, src: usize, shift: usize) {
@@ -357,6 +354,63 @@ impl WindowMethod for SvtWorkspace {
     fn keeps_observed(&self) -> bool {
         self.params.keep_observed
     }
+}
+
+/// The dual step `Y += delta P_Omega(M - X)` on the columns of `y`, with `observed = P_Omega(M)` and `x = X`;
+/// accelerated, it returns `<Z^k - W^{k-1}, Z^k - Z^{k-1}>` (`y` then holds `Z^k`, `z_prev` `Z^{k-1}`), else 0.
+fn dual_step(
+    y: &mut Mat<f64>,
+    z_prev: &Mat<f64>,
+    mask: &Mask,
+    observed: &Mat<f64>,
+    x: MatRef<'_, f64>,
+    delta: f64,
+    accelerated: bool,
+) -> f64 {
+    let mut agree = 0.0;
+    for j in 0..y.ncols() {
+        let entries = y
+            .col_as_slice_mut(j)
+            .iter_mut()
+            .zip(mask.column(j))
+            .zip(observed.col_as_slice(j))
+            .zip(method::column(x, j));
+        if accelerated {
+            for ((((y, &m), &d), &x), &z) in entries.zip(z_prev.col_as_slice(j)) {
+                if m {
+                    let step = delta * (d - x);
+                    *y += step;
+                    agree += step * (*y - z);
+                }
+            }
+        } else {
+            for (((y, &m), &d), &x) in entries {
+                if m {
+                    *y += delta * (d - x);
+                }
+            }
+        }
+    }
+    agree
+}
+
+/// `||P_Omega(M - X)||_F^2`, with `observed = P_Omega(M)` and `x = X`.
+fn observed_residual2(mask: &Mask, observed: &Mat<f64>, x: MatRef<'_, f64>) -> f64 {
+    let mut sum = 0.0;
+    for j in 0..observed.ncols() {
+        let entries = mask
+            .column(j)
+            .iter()
+            .zip(observed.col_as_slice(j))
+            .zip(method::column(x, j));
+        for ((&m, &d), &x) in entries {
+            if m {
+                let r = d - x;
+                sum += r * r;
+            }
+        }
+    }
+    sum
 }
 
 /// The momentum step of the accelerated iteration (see [`SvtParams::accelerated`]): `y` holds `Z^k` and
