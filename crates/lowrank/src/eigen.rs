@@ -93,17 +93,26 @@ impl Blocked {
     }
 }
 
-/// [`SymmetricEigen::decompose_values`] as a [`pulp::WithSimd`] operation: `pulp::Arch::dispatch` runs it inside a
-/// function compiled for the best instruction set the CPU has (AVX2 and FMA on x86-64 where present), and the
-/// `#[inline(always)]` chain below it compiles the whole decomposition there. (A closure would not do: its body
-/// is not inlined into the dispatching function, and stays compiled for the baseline.) No operation is
-/// reordered: the results are the same on every instruction set.
-struct DecomposeValues<'e, 'a> {
+/// A call of [`SymmetricEigen::decompose_values`] or [`SymmetricEigen::leading_vectors`] as a [`pulp::WithSimd`]
+/// operation: `pulp::Arch::dispatch` runs it inside a function compiled for the best instruction set the CPU has
+/// (AVX2 and FMA on x86-64 where present), and the `#[inline(always)]` chain below it compiles the whole
+/// decomposition there. (A closure would not do: its body is not inlined into the dispatching function, and
+/// stays compiled for the baseline.) No operation is reordered: the results are the same on every instruction
+/// set.
+struct Dispatched<'e, 'a> {
     eigen: &'e mut SymmetricEigen,
-    a: MatRef<'a, f64>,
+    task: Task<'a>,
 }
 
-impl pulp::WithSimd for DecomposeValues<'_, '_> {
+/// What a [`Dispatched`] call does.
+enum Task<'a> {
+    /// [`SymmetricEigen::decompose_values`] of this matrix.
+    Values(MatRef<'a, f64>),
+    /// [`SymmetricEigen::leading_vectors`] for this many vectors.
+    Vectors(usize),
+}
+
+impl pulp::WithSimd for Dispatched<'_, '_> {
     type Output = Result<(), LowRankError>;
 
     #[expect(
@@ -112,26 +121,10 @@ impl pulp::WithSimd for DecomposeValues<'_, '_> {
     )]
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
-        self.eigen.decompose_values_in(self.a)
-    }
-}
-
-/// [`SymmetricEigen::leading_vectors`] as a [`pulp::WithSimd`] operation (see [`DecomposeValues`]).
-struct LeadingVectors<'e> {
-    eigen: &'e mut SymmetricEigen,
-    count: usize,
-}
-
-impl pulp::WithSimd for LeadingVectors<'_> {
-    type Output = Result<(), LowRankError>;
-
-    #[expect(
-        clippy::inline_always,
-        reason = "must be inlined into the dispatched function to get its features"
-    )]
-    #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> Self::Output {
-        self.eigen.leading_vectors_in(self.count)
+        match self.task {
+            Task::Values(a) => self.eigen.decompose_values_in(a),
+            Task::Vectors(count) => self.eigen.leading_vectors_in(count),
+        }
     }
 }
 
@@ -205,7 +198,10 @@ impl SymmetricEigen {
     /// If `a` is not `n x n`.
     #[track_caller]
     pub(crate) fn decompose_values(&mut self, a: MatRef<'_, f64>) -> Result<(), LowRankError> {
-        pulp::Arch::new().dispatch(DecomposeValues { eigen: self, a })
+        pulp::Arch::new().dispatch(Dispatched {
+            eigen: self,
+            task: Task::Values(a),
+        })
     }
 
     /// [`SymmetricEigen::decompose_values`] inlined into the instruction set [`pulp::Arch`] dispatched to.
@@ -261,7 +257,10 @@ impl SymmetricEigen {
     /// # Errors
     /// [`LowRankError::SvdNotConverged`] when that full decomposition does not converge.
     pub(crate) fn leading_vectors(&mut self, count: usize) -> Result<(), LowRankError> {
-        pulp::Arch::new().dispatch(LeadingVectors { eigen: self, count })
+        pulp::Arch::new().dispatch(Dispatched {
+            eigen: self,
+            task: Task::Vectors(count),
+        })
     }
 
     /// [`SymmetricEigen::leading_vectors`] inlined into the instruction set [`pulp::Arch`] dispatched to.
@@ -858,15 +857,15 @@ mod tests {
             dispatched.decompose_values(a.as_ref()).expect("converges");
             dispatched.leading_vectors(count).expect("vectors");
             pulp::Scalar::new()
-                .vectorize(super::DecomposeValues {
+                .vectorize(super::Dispatched {
                     eigen: &mut baseline,
-                    a: a.as_ref(),
+                    task: super::Task::Values(a.as_ref()),
                 })
                 .expect("converges");
             pulp::Scalar::new()
-                .vectorize(super::LeadingVectors {
+                .vectorize(super::Dispatched {
                     eigen: &mut baseline,
-                    count,
+                    task: super::Task::Vectors(count),
                 })
                 .expect("vectors");
             let bits = |e: &SymmetricEigen| {
