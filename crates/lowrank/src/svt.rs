@@ -192,17 +192,17 @@ impl SvtWorkspace {
     }
 
     /// The dual variable's start: a warm start keeps `Y` on the observed entries; a cold one kicks it to
-    /// `k_0 delta P_Omega(M)` (section 5.1.2), with the cone's scalar on the cone's edge.
+    /// `k_0 delta P_Omega(M)` (section 5.1.2; `P_Omega(M)` is read from `observed`, which `solve` fills first), with
+    /// the cone's scalar on the cone's edge.
     fn start_dual(
         &mut self,
-        data: MatRef<'_, f64>,
         mask: &Mask,
         tau: f64,
         delta: f64,
         observed_norm: f64,
         warm: bool,
     ) -> Result<(), LowRankError> {
-        let (rows, cols) = (data.nrows(), data.ncols());
+        let (rows, cols) = (self.y.nrows(), self.y.ncols());
         if warm {
             // Y lives on Omega only.
             for j in 0..cols {
@@ -213,11 +213,7 @@ impl SvtWorkspace {
                 }
             }
         } else {
-            for j in 0..cols {
-                for i in 0..rows {
-                    self.y[(i, j)] = if mask.get(i, j) { data[(i, j)] } else { 0.0 };
-                }
-            }
+            self.y.copy_from(self.observed.as_ref());
             self.svd.compute(self.y.as_ref())?;
             let spectral = self.svd.values()[0];
             let k0 = (tau / (delta * spectral)).ceil().max(0.0);
@@ -305,8 +301,8 @@ impl WindowMethod for SvtWorkspace {
                 rank: 0,
             });
         }
-        self.start_dual(data, mask, tau, delta, observed_norm, warm)?;
         method::fill_observed(data, mask, &mut self.observed);
+        self.start_dual(mask, tau, delta, observed_norm, warm)?;
         self.x.copy_from(estimate.as_ref());
         let (svd, y, cone, z_prev, observed) = (
             &mut self.svd,
