@@ -82,6 +82,14 @@ pub enum MotionError {
     /// Frame rate must be finite and positive.
     #[error("frame rate must be finite and > 0, got {0}")]
     BadRate(f64),
+    /// Resampling at this rate would make a motion too large to hold (see `ops::resample::MAX_COORDINATES`).
+    #[error("resampling at {rate} Hz would make {frames} frames, too many to hold")]
+    TooManyFrames {
+        /// The rate asked for, Hz.
+        rate: f64,
+        /// Frames the grid would have.
+        frames: usize,
+    },
     /// A bone names a point index that does not exist.
     #[error("bone {bone} ({parent}, {child}) refers to a point >= {points}")]
     BadBone {
