@@ -157,6 +157,73 @@ fn refine_with_a_preset_writes_a_file_that_reads_back() {
 }
 
 #[test]
+fn refine_resamples_the_result_with_rate() {
+    // The 120 Hz run refined at its own rate, then written at 60 Hz. The file's times are rounded to the
+    // microsecond, so 60 Hz grid times fall within a microsecond of every other refined frame: the resampled
+    // values are those frames' to well under a micrometre of motion.
+    let trc = shared_trc();
+    let dir = scratch("rate");
+    let (native, halved) = (dir.join("native.csv"), dir.join("halved.csv"));
+    let run = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "refine",
+            trc.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--preset",
+            "kalman",
+        ];
+        args.extend_from_slice(extra);
+        let o = skelfilt(&args);
+        assert!(o.status.success(), "stderr: {}", text(&o.stderr));
+        text(&o.stderr)
+    };
+    run(&native, &[]);
+    let log = run(&halved, &["--rate", "60"]);
+    assert!(log.contains("resampled to 60 Hz"), "{log}");
+    let (a, b) = (
+        skelfilt::io::read(&native).unwrap(),
+        skelfilt::io::read(&halved).unwrap(),
+    );
+    assert!(
+        b.frames().abs_diff(a.frames() / 2) <= 1,
+        "{} from {}",
+        b.frames(),
+        a.frames()
+    );
+    for k in 0..b.frames() {
+        let (tb, ta) = (b.timestamps_ns()[k], a.timestamps_ns()[2 * k]);
+        assert!((tb - ta).abs() <= 1_000, "frame {k}: {tb} ns against {ta} ns");
+        let worst = b
+            .frame(k)
+            .iter()
+            .zip(a.frame(2 * k))
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.01,
+            "frame {k} differs from refined frame {} by {worst} mm",
+            2 * k
+        );
+    }
+    let bad = skelfilt(&[
+        "refine",
+        trc.to_str().unwrap(),
+        "-o",
+        halved.to_str().unwrap(),
+        "--preset",
+        "kalman",
+        "--rate=0",
+    ]);
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad.stderr).contains("resampling the result to 0 Hz"),
+        "{}",
+        text(&bad.stderr)
+    );
+}
+
+#[test]
 fn refine_with_one_filter_and_any_format() {
     let trc = shared_trc();
     let dir = scratch("filter");

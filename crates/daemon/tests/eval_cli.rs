@@ -97,3 +97,86 @@ fn eval_table_matches_the_library() {
     assert!(md.contains("## Mean over recordings") && md.contains("| LEJ | kalman_cv | 0 |"));
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn eval_at_a_rate_scores_the_resampled_recording() {
+    // `--rate 50` on a 200 Hz recording: the program's rows equal the library run on the resampled recording,
+    // and they differ from the native-rate rows (the per-frame noise is averaged over fewer frames).
+    let file = data_dir().join("clean/opensim_core_run_200hz.trc");
+    let out = std::env::temp_dir().join(format!("skelfilt_eval_rate_{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let csv_path = out.join(name);
+        let output = Command::new(env!("CARGO_BIN_EXE_skelfilt"))
+            .arg("eval")
+            .arg(&file)
+            .args(["--methods", "kalman_cv", "--noise", "lej", "--seed", "3"])
+            .args(extra)
+            .arg("--csv")
+            .arg(&csv_path)
+            .output()
+            .expect("run skelfilt eval");
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let md = String::from_utf8(output.stdout).unwrap();
+        let csv = std::fs::read_to_string(&csv_path).unwrap();
+        let mpjpe: Vec<f64> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(4).unwrap().parse().unwrap())
+            .collect();
+        (md, mpjpe)
+    };
+    let (md, at_50) = run(&["--rate", "50"], "rate.csv");
+    let (_, native) = run(&[], "native.csv");
+    assert!(md.contains("resampled to 50 Hz"), "{md}");
+
+    let truth = skelfilt::io::read(&file).unwrap();
+    let resampled = skelfilt::ops::resample::resample(&truth, 50.0).unwrap();
+    assert_eq!(resampled.rate(), Some(50.0));
+    assert!(resampled.frames() * 4 <= truth.frames() + 3 && resampled.frames() * 4 + 4 >= truth.frames());
+    let methods = standard_methods(&["kalman_cv".to_owned()]).unwrap();
+    let config = EvalConfig {
+        noises: vec![NoiseKind::Lej],
+        seed: 3,
+        ..EvalConfig::default()
+    };
+    let rows = evaluate(
+        &[("opensim_core_run_200hz".to_owned(), resampled)],
+        &methods,
+        &config,
+        |_, _| {},
+    );
+    assert_eq!(at_50.len(), rows.len());
+    for (got, row) in at_50.iter().zip(&rows) {
+        assert!(
+            (got - row.mpjpe_mm).abs() <= 1e-9 * row.mpjpe_mm.max(1.0),
+            "{got} vs {}",
+            row.mpjpe_mm
+        );
+    }
+    // The filter's row (not the input's, whose noise is the same at any rate) moves with the rate.
+    assert!(
+        (at_50[1] - native[1]).abs() > 1.0,
+        "50 Hz {} vs native {}",
+        at_50[1],
+        native[1]
+    );
+
+    let bad = Command::new(env!("CARGO_BIN_EXE_skelfilt"))
+        .arg("eval")
+        .arg(&file)
+        .args(["--methods", "kalman_cv", "--rate=-5"])
+        .output()
+        .expect("run skelfilt eval");
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("opensim_core_run_200hz.trc") && err.contains("-5"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -147,6 +147,16 @@ impl PyMotion {
         })
     }
 
+    /// A copy on the uniform grid of `rate` Hz from the first timestamp to the last: a not-a-knot cubic spline
+    /// through each run of measured samples of each coordinate; samples on the grid are kept as they are, times
+    /// in a gap stay NaN (flag missing), interpolated samples are flagged filtered. No anti-alias filter.
+    /// Raises `ValueError` for a rate that is not finite and positive or too high to hold.
+    fn resample(&self, rate: f64) -> PyResult<Self> {
+        Ok(Self {
+            inner: skelfilt::ops::resample::resample(&self.inner, rate).map_err(value_error)?,
+        })
+    }
+
     /// Missing runs per point: a list of `(name, [(start, length, kind), ...])`.
     fn gaps(&self) -> Vec<(String, Vec<GapTuple>)> {
         self.inner

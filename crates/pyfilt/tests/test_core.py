@@ -39,6 +39,34 @@ def test_motion_reports_gaps_and_flags_missing() -> None:
     assert (m.provenance[5:8, 1] == 5).all()
 
 
+def test_resample_matches_scipy_cubic_spline_and_keeps_gaps() -> None:
+    from scipy.interpolate import CubicSpline
+
+    x = walker(240, 3)  # 50 Hz
+    x[100:110, 2, 0] = np.nan  # one coordinate of one point missing for 10 frames
+    m = skelfilt.Motion(x, rate=50.0, names=["a", "b", "c"], bones=[(0, 1)])
+    r = m.resample(30.0)
+    assert r.rate == 30.0 and r.names == ["a", "b", "c"] and r.bones == [(0, 1)]
+    t_src = np.arange(240) / 50.0
+    t_new = r.timestamps / 1e9
+    assert len(r) == 144 and t_new[-1] <= t_src[-1]
+    # A channel without gaps: scipy's not-a-knot spline through all its samples.
+    want = CubicSpline(t_src, x[:, 0, 1])(t_new)
+    np.testing.assert_allclose(r.positions[:, 0, 1], want, rtol=0, atol=1e-12)
+    # Grid times on a source sample keep it exactly, with its flag (every 3rd 30 Hz frame is a 50 Hz one).
+    np.testing.assert_array_equal(r.positions[::3], x[::5])
+    assert (r.provenance[::3] == m.provenance[::5]).all()
+    assert (r.provenance[1::3, 0] == 1).all()  # interpolated: filtered
+    # The gapped channel: one spline per measured run, NaN inside the gap (frames 99..110 at 50 Hz).
+    gap = (t_new > t_src[99]) & (t_new < t_src[110])
+    assert np.isnan(r.positions[gap, 2, 0]).all() and (r.provenance[gap, 2, 0] == 5).all()
+    before = t_new <= t_src[99]
+    want = CubicSpline(t_src[:100], x[:100, 2, 0])(t_new[before])
+    np.testing.assert_allclose(r.positions[before, 2, 0], want, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="frame rate"):
+        m.resample(0.0)
+
+
 def test_motion_rejects_bad_input_with_messages() -> None:
     with pytest.raises(ValueError, match=r"\(T, J, 3\)"):
         skelfilt.Motion(np.zeros((10, 4)), rate=10.0)

@@ -39,6 +39,11 @@ pub struct RefineArgs {
     /// A parameter of `--filter`, `key=value` (repeat for more), e.g. `--param cutoff_hz=6`.
     #[arg(long = "param", value_name = "KEY=VALUE", requires = "filter")]
     pub params: Vec<String>,
+    /// Resample the result to this frame rate (Hz) after the pipeline, which runs at the recording's own rate:
+    /// a cubic spline through each run of samples, gaps kept, no anti-alias filter (put a low-pass stage in the
+    /// pipeline when the motion has content above half the new rate); see `skelfilt::ops::resample`.
+    #[arg(long, value_name = "HZ")]
+    pub rate: Option<f64>,
     /// Also write one provenance code per output coordinate to this CSV (0 measured, 1 filtered, 2 filled,
     /// 3 predicted, 4 rejected, 5 missing).
     #[arg(long, value_name = "FLAGS.csv")]
@@ -170,7 +175,11 @@ pub fn run(args: &RefineArgs) -> anyhow::Result<()> {
         motion.frames(),
         pipe.name()
     ));
-    let refined = pipe.run_offline(&motion)?;
+    let mut refined = pipe.run_offline(&motion)?;
+    if let Some(rate) = args.rate {
+        refined.motion = skelfilt::ops::resample::resample(&refined.motion, rate)
+            .with_context(|| format!("resampling the result to {rate} Hz"))?;
+    }
     progress.set_message(format!("writing {}", args.output.display()));
     skelfilt::io::write(&args.output, &refined.motion)?;
     if let Some(path) = &args.provenance {
@@ -183,6 +192,9 @@ pub fn run(args: &RefineArgs) -> anyhow::Result<()> {
     }
     progress.finish_and_clear();
     eprint!("{}", summary(&pipe, &refined));
+    if let Some(rate) = args.rate {
+        eprintln!("resampled to {rate} Hz: {} frames", refined.motion.frames());
+    }
     eprintln!("wrote {}", args.output.display());
     Ok(())
 }

@@ -7,7 +7,8 @@
 //!   S_r = the not-a-knot cubic spline through (t_i, x_i), i = a..=b   (de Boor 1978, ch. IV; a run of 2
 //!         samples is the straight line between them)
 //!   x'(t_k) = x_i           if t_k = t_i for some frame i (the sample itself, flag kept)
-//!           = S_r(t_k)      if t_a < t_k < t_b for a run r (flag Filtered)
+//!           = S_r(t_k)      if t_a < t_k < t_b for a run r (flag Filtered, or the made-up origin of the
+//!                           samples either side: Filled, Predicted or Rejected, the earlier one first)
 //!           = NaN           otherwise (t_k in a gap, or beside a single isolated sample; flag Missing)
 //! confidence (per point): linear between the two frames around t_k.
 //! ```
@@ -92,7 +93,8 @@ pub fn resample(motion: &Motion, rate_hz: f64) -> Result<Motion, MotionError> {
                     flags[out] = src_flags[i * width + c];
                 } else if let Some(s) = &spline {
                     positions[out] = s.eval(seconds_since(g, src_t[0]))[0];
-                    flags[out] = Provenance::Filtered;
+                    // i + 1 is in the run: g lies strictly between its first and last samples.
+                    flags[out] = interpolated_flag(src_flags[i * width + c], src_flags[(i + 1) * width + c]);
                 }
             }
         }
@@ -127,6 +129,24 @@ pub fn resample(motion: &Motion, rate_hz: f64) -> Result<Motion, MotionError> {
         out.set_confidence(Some(c))?;
     }
     Ok(out)
+}
+
+/// The flag of a value interpolated between samples flagged `before` and `after`: an interpolated value is
+/// filtered, unless a neighbour was itself made up (filled, predicted, rejected), whose origin it keeps.
+fn interpolated_flag(before: Provenance, after: Provenance) -> Provenance {
+    let made_up = |f: Provenance| {
+        matches!(
+            f,
+            Provenance::Filled | Provenance::Predicted | Provenance::Rejected
+        )
+    };
+    if made_up(before) {
+        before
+    } else if made_up(after) {
+        after
+    } else {
+        Provenance::Filtered
+    }
 }
 
 /// The grid of `rate_hz` over `[t_0, t_last]` (empty for an empty recording).
@@ -281,7 +301,10 @@ mod tests {
         assert_eq!(r.frames(), 200);
         for k in 0..r.frames() {
             let s = k as f64 / 100.0;
-            assert_eq!(r.timestamps_ns()[k], i64::try_from(k).expect("small") * 10_000_000);
+            assert_eq!(
+                r.timestamps_ns()[k],
+                i64::try_from(k).expect("small") * 10_000_000
+            );
             assert!((r.get(k, 0, 0) - 2.0 * s).abs() < 1e-12);
             assert!((r.get(k, 0, 1) + s).abs() < 1e-12);
         }
@@ -306,6 +329,24 @@ mod tests {
         for (i, (&got, &w)) in c.iter().zip(&want).enumerate() {
             assert!((got - w).abs() < 1e-12, "confidence {i}: {got}, expected {w}");
         }
+    }
+
+    #[test]
+    fn interpolated_values_keep_a_made_up_origin() {
+        use Provenance::{Filled as Fi, Filtered as Ft, Measured as Me, Predicted as Pr};
+        // 4 frames at 10 Hz, flags measured / filled / measured / predicted on x: at 20 Hz the values between
+        // frames 0-1 and 1-2 are filled, between 2-3 predicted; y stays measured, so filtered between samples.
+        let pos = vec![0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 2.0, 2.0, 0.0, 3.0, 3.0, 0.0];
+        let mut m = Motion::from_rate(pos, 4, vec!["p".into()], Units::M, 10.0).expect("valid");
+        let mut flags = vec![Provenance::Measured; 12];
+        flags[3] = Provenance::Filled;
+        flags[9] = Provenance::Predicted;
+        m.set_provenance(flags).expect("valid");
+        let r = resample(&m, 20.0).expect("resampled");
+        let x: Vec<Provenance> = (0..r.frames()).map(|k| r.provenance()[3 * k]).collect();
+        let y: Vec<Provenance> = (0..r.frames()).map(|k| r.provenance()[3 * k + 1]).collect();
+        assert_eq!(x, [Me, Fi, Fi, Fi, Me, Pr, Pr]);
+        assert_eq!(y, [Me, Ft, Me, Ft, Me, Ft, Me]);
     }
 
     #[test]
