@@ -67,6 +67,12 @@ impl Provenance {
     pub const fn has_value(self) -> bool {
         !matches!(self, Self::Missing)
     }
+
+    /// `true` when the value was made up rather than measured ([`Provenance::Filled`], [`Provenance::Predicted`],
+    /// [`Provenance::Rejected`] and replaced): an origin that smoothing or interpolating the value keeps.
+    pub const fn is_made_up(self) -> bool {
+        matches!(self, Self::Filled | Self::Predicted | Self::Rejected)
+    }
 }
 
 /// One output sample: a value and where it came from. `value` is `NaN` exactly when `flag` is

@@ -153,7 +153,7 @@ pub struct Motion {
 }
 
 /// Nanoseconds of frame `t` at `rate` Hz, starting at 0.
-fn frame_ns(t: usize, rate: f64) -> i64 {
+pub(crate) fn frame_ns(t: usize, rate: f64) -> i64 {
     #[expect(
         clippy::cast_possible_truncation,
         reason = "rounded nanoseconds of a recording fit i64"

@@ -133,17 +133,11 @@ pub fn attach_bones(motion: &mut Motion, path: &Path) -> Option<PathBuf> {
 
 /// Loads the recordings, named by file stem, with bones where a bones file fits.
 ///
-/// # Errors
-/// If a recording cannot be read.
-pub fn load(files: &[PathBuf], max_frames: Option<usize>) -> anyhow::Result<Vec<(String, Motion)>> {
-    load_at(files, None, max_frames)
-}
-
-/// [`load`], each recording resampled to `rate` Hz first when given (`skelfilt::ops::resample`).
+/// Each recording is resampled to `rate` Hz first when given (`skelfilt::ops::resample`).
 ///
 /// # Errors
 /// If a recording cannot be read or resampled (a rate that is not finite and positive, or too high).
-pub fn load_at(
+pub fn load(
     files: &[PathBuf],
     rate: Option<f64>,
     max_frames: Option<usize>,
@@ -322,7 +316,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 .join(", ")
         );
     }
-    let recordings = load_at(&files, args.rate, args.max_frames)?;
+    let recordings = load(&files, args.rate, args.max_frames)?;
     let mut methods = if args.methods.is_empty() && !args.configs.is_empty() {
         Vec::new()
     } else {

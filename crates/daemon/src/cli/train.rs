@@ -65,7 +65,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     if files.is_empty() {
         bail!("no recordings (TRC, C3D, CSV) found in the given paths");
     }
-    let recordings: Vec<_> = super::eval::load(&files, None)?
+    let recordings: Vec<_> = super::eval::load(&files, None, None)?
         .into_iter()
         .map(|(_, m)| m)
         .collect();

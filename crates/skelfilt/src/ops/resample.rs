@@ -19,7 +19,7 @@
 //! timestamps) onto a grid is the same operation.
 
 use crate::Motion;
-use crate::motion::MotionError;
+use crate::motion::{MotionError, frame_ns};
 use crate::ops::spline::{CubicSpline, SplineBoundary};
 use skelfilt_filters::Provenance;
 
@@ -134,15 +134,9 @@ pub fn resample(motion: &Motion, rate_hz: f64) -> Result<Motion, MotionError> {
 /// The flag of a value interpolated between samples flagged `before` and `after`: an interpolated value is
 /// filtered, unless a neighbour was itself made up (filled, predicted, rejected), whose origin it keeps.
 fn interpolated_flag(before: Provenance, after: Provenance) -> Provenance {
-    let made_up = |f: Provenance| {
-        matches!(
-            f,
-            Provenance::Filled | Provenance::Predicted | Provenance::Rejected
-        )
-    };
-    if made_up(before) {
+    if before.is_made_up() {
         before
-    } else if made_up(after) {
+    } else if after.is_made_up() {
         after
     } else {
         Provenance::Filtered
@@ -169,11 +163,7 @@ fn grid(src_t: &[i64], rate_hz: f64, width: usize) -> Result<Vec<i64>, MotionErr
     }
     let mut grid = Vec::with_capacity(frames);
     for k in 0..frames {
-        #[expect(
-            clippy::cast_possible_truncation,
-            reason = "rounded nanoseconds within the recording's span fit i64"
-        )]
-        let t = t0 + (k as f64 * 1e9 / rate_hz).round() as i64;
+        let t = t0 + frame_ns(k, rate_hz);
         if t > last {
             break;
         }

@@ -27,10 +27,13 @@ use crate::Motion;
 #[inline]
 pub fn combine(input: Provenance, stage: Provenance) -> Provenance {
     match stage {
-        Provenance::Measured | Provenance::Filtered => match input {
-            Provenance::Filled | Provenance::Predicted | Provenance::Rejected | Provenance::Filtered => input,
-            Provenance::Measured | Provenance::Missing => stage,
-        },
+        Provenance::Measured | Provenance::Filtered => {
+            if input.is_made_up() || input == Provenance::Filtered {
+                input
+            } else {
+                stage
+            }
+        }
         Provenance::Filled | Provenance::Predicted | Provenance::Rejected | Provenance::Missing => stage,
     }
 }
