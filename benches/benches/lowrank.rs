@@ -16,6 +16,10 @@
 //! * `lowrank/push_points/{svt,soft_impute,rpca}/<P>`, `P` in {31, 64} points (93 and 192 columns), window 20:
 //!   the scaling in the skeleton's size (17 points are the `push/<method>/20` rows).
 //!
+//! * `lowrank/online_ppca/refresh<R>/<P>`: one `OnlinePpca::push` (estimate plus statistics update, and a
+//!   refit, one eigendecomposition of the `3P x 3P` covariance, every `R` frames) for `P` in {17, 31, 64}
+//!   points and `R` in {1, 10}, the same gappy signal.
+//!
 //! Every frame of the signal is pushed once before timing and must solve without error, so the numbers are those
 //! of converged solves. Run: `cargo bench -p skelfilt-benches --bench lowrank -- --quick`
 
@@ -24,9 +28,9 @@ use std::hint::black_box;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use skelfilt_benches::test_signal;
 use skelfilt_lowrank::{
-    OutlierTrim, Provenance, RankRule, RpcaParams, RpcaWorkspace, SoftImputeParams, SoftImputeWorkspace,
-    Stopping, Streaming, StreamingParams, SvdAlgorithm, SvtParams, SvtWorkspace, Threshold, TsvdParams,
-    TsvdWorkspace, WindowMethod,
+    OnlinePpca, OnlinePpcaParams, OutlierTrim, Provenance, RankRule, RpcaParams, RpcaWorkspace,
+    SoftImputeParams, SoftImputeWorkspace, Stopping, Streaming, StreamingParams, SvdAlgorithm, SvtParams,
+    SvtWorkspace, Threshold, TsvdParams, TsvdWorkspace, WindowMethod,
 };
 
 const POINTS: usize = 17;
@@ -271,5 +275,34 @@ fn points(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, streaming, points);
+fn online_ppca(c: &mut Criterion) {
+    let mut g = c.benchmark_group("lowrank/online_ppca");
+    for refresh in [1, 10] {
+        for points in [17, 31, 64] {
+            let cols = 3 * points;
+            let x = frames(cols);
+            let params = OnlinePpcaParams {
+                refresh,
+                ..OnlinePpcaParams::default()
+            };
+            let mut ppca = OnlinePpca::new(cols, &params).expect("valid parameters");
+            let mut out = vec![0.0; cols];
+            let mut flags = vec![Provenance::Missing; cols];
+            for f in x.chunks(cols) {
+                ppca.push(f, &mut out, &mut flags).expect("push");
+            }
+            let mut t = 0;
+            g.bench_function(BenchmarkId::new(format!("refresh{refresh}"), points), |b| {
+                b.iter(|| {
+                    let f = &x[t * cols..(t + 1) * cols];
+                    t = (t + 1) % FRAMES;
+                    black_box(ppca.push(black_box(f), &mut out, &mut flags).expect("push"));
+                });
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, streaming, points, online_ppca);
 criterion_main!(benches);

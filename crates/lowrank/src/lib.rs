@@ -51,6 +51,7 @@ mod lowdim_kalman;
 mod mask;
 mod method;
 mod nnmf;
+mod online_pca;
 mod pca_fill;
 mod rpca;
 mod soft_impute;
@@ -73,6 +74,7 @@ pub use lowdim_kalman::{
 pub use mask::Mask;
 pub use method::{Solution, Stopping, Threshold, WindowMethod, seed_row};
 pub use nnmf::{NNMF_EPSILON, NnmfParams, NnmfWorkspace, nnmf};
+pub use online_pca::{OnlinePpca, OnlinePpcaParams, OnlinePpcaStep, marchenko_pastur_median};
 pub use pca_fill::{PcaFillParams, PcaFillWorkspace, pca_fill};
 pub use rpca::{RpcaOutput, RpcaParams, RpcaWorkspace, rpca};
 pub use skelfilt_filters::Provenance;

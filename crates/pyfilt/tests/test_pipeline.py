@@ -355,3 +355,24 @@ def test_run_on_a_motion_refuses_array_arguments() -> None:
     with pytest.raises(ValueError, match="for arrays"):
         p.run(m, return_flags=True)
     assert isinstance(p.run(m), skelfilt.Motion)
+
+
+def test_online_ppca_stage_denoises_fills_and_runs_online_as_offline() -> None:
+    rng = np.random.default_rng(5)
+    clean = skeleton(400, j=8, seed=5)
+    x = clean + rng.uniform(-0.05, 0.05, clean.shape)
+    x[200:210, 3, :] = np.nan
+    p = skelfilt.Pipeline.from_toml('[[stage]]\nkind = "online_ppca"\n', rate=100.0)
+    assert p.lookahead == 0
+    y, flags = p.run(x, return_flags=True)
+    frames, online_flags = zip(*(p.update(x[t]) for t in range(len(x))))
+    np.testing.assert_array_equal(np.array(frames), y)
+    np.testing.assert_array_equal(np.array(online_flags), flags)
+
+    def error(a: np.ndarray) -> float:
+        return float(np.nanmean(np.linalg.norm(a[20:] - clean[20:], axis=-1)))
+
+    assert error(y) < 0.8 * error(x)
+    # The gap is filled from the other points (code 2), its error near the measured points' noise.
+    assert (flags[200:210, 3] == 2).all()
+    assert float(np.linalg.norm(y[200:210, 3] - clean[200:210, 3], axis=-1).mean()) < 0.1

@@ -537,6 +537,20 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "[[stage]]\nkind = \"imm\"\nmeasurement_std = 0.058\nbandwidths_hz = [2, 10]\noutlier_probability = 0.02\n\
          constrain = { discover = \"1 s\", feedback = 0.1 }\n",
     ),
+    // Online probabilistic PCA (the pose model learned from the frames so far: spatial shrinkage, missing
+    // coordinates filled, outliers gated), then the per-coordinate robust Kalman filter; and the same with a
+    // tighter gate (3 noise standard deviations instead of 3.5: better under HEJ, slightly worse without
+    // outliers).
+    (
+        "online_ppca+kalman",
+        "[[stage]]\nkind = \"online_ppca\"\n\n[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\n\
+         bandwidth_hz = 10\ngate_probability = 0.999\nper_coordinate = true\n",
+    ),
+    (
+        "online_ppca_gate3+kalman",
+        "[[stage]]\nkind = \"online_ppca\"\noutliers = 3\n\n[[stage]]\nkind = \"kalman\"\norder = 1\n\
+         measurement_std = 0.058\nbandwidth_hz = 10\ngate_probability = 0.999\nper_coordinate = true\n",
+    ),
     // The IMM fixed-lag smoother (RTS backward pass over the IMM's moment-matched estimates, 20 frames), then
     // the online rigid-pair projection; and the same with the outlier mixture.
     (

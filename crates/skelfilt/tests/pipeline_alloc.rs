@@ -12,6 +12,9 @@ const POINTS: usize = 17;
 
 const CONFIG: &str = r#"
 [[stage]]
+kind = "online_ppca"
+memory = "2 s"
+[[stage]]
 kind = "hampel"
 window = 9
 [[stage]]

@@ -120,7 +120,11 @@ fn check_layout(
 }
 
 /// Rejects per-point overrides (the stage couples all points).
-fn no_overrides(spec: &StageSpec, ctx: &BuildContext<'_>, kind: &'static str) -> Result<(), PipelineError> {
+pub(crate) fn no_overrides(
+    spec: &StageSpec,
+    ctx: &BuildContext<'_>,
+    kind: &'static str,
+) -> Result<(), PipelineError> {
     match spec.points.keys().next() {
         Some(point) => Err(ctx.param_error(
             kind,
@@ -128,7 +132,7 @@ fn no_overrides(spec: &StageSpec, ctx: &BuildContext<'_>, kind: &'static str) ->
             ParamError::BadInteger {
                 name: "points",
                 value: spec.points.len(),
-                rule: "a learned model couples all points of a frame: per-point overrides are not allowed",
+                rule: "the stage couples all points of a frame: per-point overrides are not allowed",
             },
         )),
         None => Ok(()),
@@ -136,7 +140,7 @@ fn no_overrides(spec: &StageSpec, ctx: &BuildContext<'_>, kind: &'static str) ->
 }
 
 /// A lowrank parameter error as a [`ParamError`] naming the parameter.
-fn param(e: LowRankError) -> ParamError {
+pub(crate) fn param(e: LowRankError) -> ParamError {
     match e {
         LowRankError::InvalidParameter { name, value, reason } => ParamError::Rule {
             name,

@@ -22,6 +22,8 @@ mod config;
 mod learned;
 #[cfg(feature = "lowrank")]
 mod lowrank;
+#[cfg(feature = "lowrank")]
+mod online_ppca;
 mod presets;
 mod runtime;
 mod span;
@@ -42,6 +44,8 @@ pub use learned::{
 pub use lowrank::{
     NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig, WindowOptions,
 };
+#[cfg(feature = "lowrank")]
+pub use online_ppca::OnlinePpcaConfig;
 pub use presets::{PRESETS, Preset};
 pub use runtime::combine;
 pub use span::FrameSpan;

@@ -26,6 +26,8 @@ use super::learned::{self, DictionaryConfig, LowDimKalmanConfig};
 use super::lowrank::{
     self, NnmfConfig, PcaFillConfig, RpcaConfig, SoftImputeConfig, SvtConfig, TruncatedSvdConfig,
 };
+#[cfg(feature = "lowrank")]
+use super::online_ppca::{self, OnlinePpcaConfig};
 use super::runtime::{
     Built, CausalStage, OfflineStage, PointStage, ScalarStage, StageCounters, combine, step_points,
 };
@@ -108,15 +110,21 @@ pub enum StageConfig {
     /// Per-frame sparse coding over a learned K-SVD dictionary (causal).
     #[cfg(feature = "lowrank")]
     Dictionary(DictionaryConfig),
+    /// Online probabilistic PCA: each frame's posterior mean under a pose model learned from the frames before
+    /// it (causal).
+    #[cfg(feature = "lowrank")]
+    OnlinePpca(OnlinePpcaConfig),
 }
 
 impl StageConfig {
-    /// The `kind` names of the low-rank stages: they need the `lowrank` feature (on by default).
+    /// The `kind` names of the low-rank stages (offline, or causal over a window): they need the `lowrank`
+    /// feature (on by default).
     pub const LOWRANK_KINDS: &'static [&'static str] =
         &["svt", "soft_impute", "rpca", "truncated_svd", "pca_fill", "nnmf"];
 
-    /// The `kind` names of the stages with a learned model: they need the `lowrank` feature too.
-    pub const LEARNED_KINDS: &'static [&'static str] = &["lowdim_kalman", "dictionary"];
+    /// The `kind` names of the stages with a model of the whole frame, learned from training recordings or
+    /// online from the frames so far: they need the `lowrank` feature too.
+    pub const LEARNED_KINDS: &'static [&'static str] = &["lowdim_kalman", "dictionary", "online_ppca"];
 
     /// The `kind` names a config may use, in the order of the enum.
     #[cfg(feature = "lowrank")]
@@ -147,6 +155,7 @@ impl StageConfig {
         "nnmf",
         "lowdim_kalman",
         "dictionary",
+        "online_ppca",
     ];
 
     /// The `kind` names a config may use, in the order of the enum.
@@ -209,6 +218,8 @@ impl StageConfig {
             Self::LowdimKalman(_) => "lowdim_kalman",
             #[cfg(feature = "lowrank")]
             Self::Dictionary(_) => "dictionary",
+            #[cfg(feature = "lowrank")]
+            Self::OnlinePpca(_) => "online_ppca",
         }
     }
 
@@ -2094,6 +2105,8 @@ pub(crate) fn build_stage(spec: &StageSpec, ctx: &BuildContext<'_>) -> Result<Bu
         StageConfig::LowdimKalman(c) => learned::build_lowdim(c, spec, ctx),
         #[cfg(feature = "lowrank")]
         StageConfig::Dictionary(c) => learned::build_dictionary(c, spec, ctx),
+        #[cfg(feature = "lowrank")]
+        StageConfig::OnlinePpca(c) => online_ppca::build(c, spec, ctx),
         StageConfig::Bones(c) => bones_stage(c, spec, ctx),
         StageConfig::Imm(c) => {
             // Every point shares the order and the model count (they size the filters) and the lag (the
