@@ -348,3 +348,52 @@ pub(crate) fn start_filled(
     }
     Ok(())
 }
+
+/// Solves `(G + ridge I) x = b` in place (`b` becomes `x`) from the lower triangle of the symmetric `G` (its
+/// leading `b.len()` rows and columns), by Cholesky factorisation (`G` is overwritten by the factor).
+///
+/// With `ridge > 0` a pivot below `ridge` is raised to it, so a positive semi-definite `G` always solves
+/// (`true`). With `ridge = 0` a pivot not above `1e-12` of its diagonal entry means `G` is singular (or not
+/// positive definite): `false`, and `b` is unspecified.
+pub(crate) fn cholesky_solve(g: MatMut<'_, f64>, b: &mut [f64], ridge: f64) -> bool {
+    let mut g = g;
+    let r = b.len();
+    for k in 0..r {
+        let start = g[(k, k)];
+        let mut d = start + ridge;
+        for p in 0..k {
+            d -= g[(k, p)] * g[(k, p)];
+        }
+        let d = if ridge > 0.0 {
+            d.max(ridge)
+        } else if d > 1e-12 * start {
+            d
+        } else {
+            return false;
+        }
+        .sqrt();
+        g[(k, k)] = d;
+        for i in k + 1..r {
+            let mut s = g[(i, k)];
+            for p in 0..k {
+                s -= g[(i, p)] * g[(k, p)];
+            }
+            g[(i, k)] = s / d;
+        }
+    }
+    for i in 0..r {
+        let mut s = b[i];
+        for p in 0..i {
+            s -= g[(i, p)] * b[p];
+        }
+        b[i] = s / g[(i, i)];
+    }
+    for i in (0..r).rev() {
+        let mut s = b[i];
+        for p in i + 1..r {
+            s -= g[(p, i)] * b[p];
+        }
+        b[i] = s / g[(i, i)];
+    }
+    true
+}

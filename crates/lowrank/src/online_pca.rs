@@ -8,6 +8,7 @@ use skelfilt_filters::Provenance;
 use crate::LowRankError;
 use crate::eigen::SymmetricEigen;
 use crate::error::check;
+use crate::method;
 use crate::tsvd::gavish_donoho_omega;
 
 /// Parameters of [`OnlinePpca`].
@@ -596,7 +597,7 @@ impl OnlinePpca {
         for r in 0..k {
             self.normal[(r, r)] += 1.0 / self.prior[r];
         }
-        if !cholesky_solve(&mut self.normal, &mut self.rhs[..kk]) {
+        if !method::cholesky_solve(self.normal.as_mut(), &mut self.rhs[..kk], 0.0) {
             return false;
         }
         for c in 0..n {
@@ -745,45 +746,4 @@ pub fn marchenko_pastur_median(beta: f64) -> f64 {
     let root = beta.mul_add(beta, 14.0f64.mul_add(beta, 1.0)).sqrt();
     let lambda_star = (2.0 * (beta + 1.0) + 8.0 * beta / (beta + 1.0 + root)).sqrt();
     (lambda_star / gavish_donoho_omega(beta)).powi(2)
-}
-
-/// Solves `M x = b` in place for the symmetric positive definite `M` given by its lower triangle in the leading
-/// `b.len()` rows and columns of `m` (overwritten by its Cholesky factor); `false` when `M` is not positive
-/// definite.
-fn cholesky_solve(m: &mut Mat<f64>, b: &mut [f64]) -> bool {
-    let k = b.len();
-    for j in 0..k {
-        let start = m[(j, j)];
-        let mut d = start;
-        for p in 0..j {
-            d -= m[(j, p)] * m[(j, p)];
-        }
-        if d.is_nan() || d <= 1e-12 * start {
-            return false;
-        }
-        let d = d.sqrt();
-        m[(j, j)] = d;
-        for i in j + 1..k {
-            let mut s = m[(i, j)];
-            for p in 0..j {
-                s -= m[(i, p)] * m[(j, p)];
-            }
-            m[(i, j)] = s / d;
-        }
-    }
-    for i in 0..k {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= m[(i, p)] * b[p];
-        }
-        b[i] = s / m[(i, i)];
-    }
-    for i in (0..k).rev() {
-        let mut s = b[i];
-        for p in i + 1..k {
-            s -= m[(p, i)] * b[p];
-        }
-        b[i] = s / m[(i, i)];
-    }
-    true
 }

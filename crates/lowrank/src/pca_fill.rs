@@ -4,7 +4,7 @@
 use faer::reborrow::ReborrowMut;
 use faer::{Mat, MatMut, MatRef, Par};
 
-use crate::method::{Solution, Stopping, WindowMethod};
+use crate::method::{self, Solution, Stopping, WindowMethod};
 use crate::svd::{SvdAlgorithm, SvdScratch};
 use crate::tsvd::RankRule;
 use crate::{LowRankError, Mask};
@@ -230,7 +230,8 @@ fn fill_rows(
         }
         // A tiny ridge keeps frames with fewer observed coordinates than components solvable (minimum-norm-like).
         let ridge = 1e-12 * trace.max(f64::MIN_POSITIVE);
-        cholesky_solve(gram.rb_mut().submatrix_mut(0, 0, r, r), &mut rhs[..r], ridge);
+        let solved = method::cholesky_solve(gram.rb_mut().submatrix_mut(0, 0, r, r), &mut rhs[..r], ridge);
+        debug_assert!(solved, "a positive ridge never fails");
         for j in 0..cols {
             if !mask.get(i, j) {
                 let mut value = 0.0;
@@ -243,42 +244,6 @@ fn fill_rows(
         }
     }
     change
-}
-
-/// Solves `(G + ridge I) x = b` in place (`b` becomes `x`) from the lower triangle of the symmetric positive
-/// semi-definite `G`, by Cholesky factorisation.
-fn cholesky_solve(g: MatMut<'_, f64>, b: &mut [f64], ridge: f64) {
-    let mut g = g;
-    let r = b.len();
-    for k in 0..r {
-        let mut d = g[(k, k)] + ridge;
-        for p in 0..k {
-            d -= g[(k, p)] * g[(k, p)];
-        }
-        let d = d.max(ridge).sqrt();
-        g[(k, k)] = d;
-        for i in k + 1..r {
-            let mut s = g[(i, k)];
-            for p in 0..k {
-                s -= g[(i, p)] * g[(k, p)];
-            }
-            g[(i, k)] = s / d;
-        }
-    }
-    for i in 0..r {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= g[(i, p)] * b[p];
-        }
-        b[i] = s / g[(i, i)];
-    }
-    for i in (0..r).rev() {
-        let mut s = b[i];
-        for p in i + 1..r {
-            s -= g[(p, i)] * b[p];
-        }
-        b[i] = s / g[(i, i)];
-    }
 }
 
 impl WindowMethod for PcaFillWorkspace {

@@ -12,6 +12,10 @@ use skelfilt::pipeline::{
 use skelfilt::synth::walking_default;
 use skelfilt::{Motion, Provenance, Units};
 
+#[path = "common/online.rs"]
+mod online;
+use online::online_equals_offline;
+
 /// A model file for this test, written once per call.
 fn model_path(test: &str, kind: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("skelfilt-learned-stages-{}", std::process::id()));
@@ -60,24 +64,6 @@ fn noisy() -> Motion {
         ..NoiseParams::default()
     };
     corrupt(&walking_default(), NoiseKind::Mke, &params, 11)
-}
-
-fn online_equals_offline(pipe: &Pipeline, input: &Motion, offline: &Motion) {
-    let mut online = pipe
-        .online(&StreamLayout::of(input).expect("layout"))
-        .expect("online");
-    let w = input.points() * 3;
-    for t in 0..input.frames() {
-        let (values, flags) = online.update(input.timestamps_ns()[t], input.frame(t), None);
-        let want = &offline.positions()[t * w..(t + 1) * w];
-        for (c, (a, b)) in values.iter().zip(want).enumerate() {
-            assert!(
-                a.to_bits() == b.to_bits(),
-                "frame {t} coordinate {c}: online {a}, offline {b}"
-            );
-        }
-        assert_eq!(flags, &offline.provenance()[t * w..(t + 1) * w], "frame {t}");
-    }
 }
 
 #[test]

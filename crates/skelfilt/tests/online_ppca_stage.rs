@@ -3,30 +3,16 @@
 
 use skelfilt::metrics::mpjpe;
 use skelfilt::noise::{NoiseKind, NoiseParams, corrupt};
-use skelfilt::pipeline::{Lookahead, Pipeline, StreamLayout};
+use skelfilt::pipeline::{Lookahead, Pipeline};
 use skelfilt::synth::walking_default;
-use skelfilt::{Motion, Provenance, Units};
+use skelfilt::{Provenance, Units};
+
+#[path = "common/online.rs"]
+mod online;
+use online::online_equals_offline;
 
 const KALMAN: &str = "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.058\nbandwidth_hz = 10\n\
                       gate_probability = 0.999\nper_coordinate = true\n";
-
-fn online_equals_offline(pipe: &Pipeline, input: &Motion, offline: &Motion) {
-    let mut online = pipe
-        .online(&StreamLayout::of(input).expect("layout"))
-        .expect("online");
-    let w = input.points() * 3;
-    for t in 0..input.frames() {
-        let (values, flags) = online.update(input.timestamps_ns()[t], input.frame(t), None);
-        let want = &offline.positions()[t * w..(t + 1) * w];
-        for (c, (a, b)) in values.iter().zip(want).enumerate() {
-            assert!(
-                a.to_bits() == b.to_bits(),
-                "frame {t} coordinate {c}: online {a}, offline {b}"
-            );
-        }
-        assert_eq!(flags, &offline.provenance()[t * w..(t + 1) * w], "frame {t}");
-    }
-}
 
 #[test]
 fn denoises_and_fills_causally_online_as_offline() {
