@@ -98,14 +98,7 @@ fn configuration_errors_are_named() {
         let pipe = Pipeline::from_toml(&format!("[[stage]]\nkind = \"online_ppca\"\n{key} = {value}\n"))
             .expect("config parses");
         let err = pipe.run_offline(&input).unwrap_err().to_string();
-        let name = if key == "warm_up" {
-            "min_frames"
-        } else if key == "memory" {
-            "memory_frames"
-        } else {
-            key
-        };
-        assert!(err.contains(name), "{key} = {value}: {err}");
+        assert!(err.contains(key), "{key} = {value}: {err}");
     }
     let point = &input.names()[0];
     let pipe = Pipeline::from_toml(&format!(

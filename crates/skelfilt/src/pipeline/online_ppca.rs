@@ -181,10 +181,22 @@ pub(crate) fn build(
             "must be at least 1 (`inf`: no model check)",
         ));
     }
+    // Spans are checked here, at the data's rate, so that errors name the config's keys.
+    let (warm_up, refresh) = (c.warm_up.frames(ctx.rate_hz), c.refresh.frames(ctx.rate_hz));
+    if warm_up < 2 {
+        return Err(bad("warm_up", f64::from(warm_up), "must be at least 2 frames"));
+    }
+    if refresh < 1 {
+        return Err(bad("refresh", f64::from(refresh), "must be at least 1 frame"));
+    }
+    let memory = c.memory.map(|m| m.frames(ctx.rate_hz));
+    if let Some(m) = memory.filter(|&m| m < 1) {
+        return Err(bad("memory", f64::from(m), "must be at least 1 frame"));
+    }
     let params = OnlinePpcaParams {
-        min_frames: c.warm_up.frames(ctx.rate_hz) as usize,
-        memory_frames: c.memory.map(|m| f64::from(m.frames(ctx.rate_hz))),
-        refresh: c.refresh.frames(ctx.rate_hz) as usize,
+        min_frames: warm_up as usize,
+        memory_frames: memory.map(f64::from),
+        refresh: refresh as usize,
         noise_floor: ctx.length(c.noise_floor),
         outliers: c.outliers.is_finite().then_some(c.outliers),
         passes: c.passes,
