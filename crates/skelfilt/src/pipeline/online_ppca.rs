@@ -2,8 +2,10 @@
 //! learned causally from the frames before it ([`skelfilt_lowrank::OnlinePpca`]). No look-ahead.
 //!
 //! The body's points move together, so most of a frame's `3 J` coordinates are explained by a few components,
-//! and noise outside them can be removed from each frame on its own. Put it before a temporal filter, whose
-//! `measurement_std` should then be the smaller noise left after it (see docs/pipeline.md).
+//! and noise outside them can be removed from each frame on its own. Put it before a temporal filter and retune
+//! that filter for the smaller noise left: with `bandwidth_hz`, a `kalman` stage's smoothing depends on the
+//! bandwidth alone (its process noise follows `measurement_std`). At 50 Hz, 10 to 12 Hz did best after this
+//! stage, against 6 Hz without it (docs/pipeline.md, "Online PCA before the Kalman filter").
 
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::{ParamError, Provenance};
