@@ -349,39 +349,35 @@ impl OnlinePpca {
             rank: 0,
             rejected: 0,
         };
-        let mut count = false;
         if self.fitted {
             for (u, x) in self.used.iter_mut().zip(frame) {
                 *u = x.is_finite();
             }
-            if self.solve(frame) {
-                let excess = self.gate(frame);
-                self.count_streaks(frame);
-                self.keep_unexplained(frame, excess);
-                step.estimated = true;
-                step.rank = self.rank;
-                for c in 0..n {
-                    let observed = frame[c].is_finite();
-                    let (value, flag) = if self.used[c] {
-                        if self.params.keep_observed {
-                            (frame[c], Provenance::Measured)
-                        } else {
-                            (self.estimate[c], Provenance::Filtered)
-                        }
-                    } else if observed {
-                        step.rejected += 1;
-                        (self.estimate[c], Provenance::Rejected)
-                    } else {
-                        (self.estimate[c], Provenance::Filled)
-                    };
-                    out[c] = value;
-                    flags[c] = flag;
-                    self.update[c] = if self.used[c] { frame[c] } else { self.estimate[c] };
-                }
-                count = true;
-            }
+            step.estimated = self.solve(frame);
         }
-        if !step.estimated {
+        if step.estimated {
+            let (excess, rejected) = self.gate(frame);
+            self.count_streaks(frame);
+            self.keep_unexplained(frame, excess);
+            step.rank = self.rank;
+            step.rejected = rejected;
+            for c in 0..n {
+                let (value, flag) = if self.used[c] {
+                    if self.params.keep_observed {
+                        (frame[c], Provenance::Measured)
+                    } else {
+                        (self.estimate[c], Provenance::Filtered)
+                    }
+                } else if frame[c].is_finite() {
+                    (self.estimate[c], Provenance::Rejected)
+                } else {
+                    (self.estimate[c], Provenance::Filled)
+                };
+                out[c] = value;
+                flags[c] = flag;
+                self.update[c] = if self.used[c] { frame[c] } else { self.estimate[c] };
+            }
+        } else {
             for c in 0..n {
                 let x = frame[c];
                 out[c] = x;
@@ -391,10 +387,9 @@ impl OnlinePpca {
                     Provenance::Missing
                 };
             }
-            if !self.fitted {
-                count = self.hold(frame);
-            }
         }
+        // The statistics take an estimated frame, or before the first model a frame that `hold` completed.
+        let count = step.estimated || (!self.fitted && self.hold(frame));
         if !count {
             return Ok(step);
         }
@@ -669,13 +664,14 @@ impl OnlinePpca {
 
     /// The outlier gate: re-solves without the observed values further than `outliers` standard deviations
     /// (the noise's and the model check's excess) from the estimate, up to `passes` times, and returns the
-    /// final solve's excess variance. More than [`OnlinePpcaParams::max_rejected`] of the observed values out
-    /// after the last pass means the model, not the data, is wrong: the frame is then solved with every
-    /// observed value. Coordinates gated [`OnlinePpcaParams::max_rejections`] frames in a row are not gated.
-    fn gate(&mut self, frame: &[f64]) -> f64 {
+    /// final solve's excess variance and the number of observed values left out. More than
+    /// [`OnlinePpcaParams::max_rejected`] of the observed values out after the last pass means the model, not
+    /// the data, is wrong: the frame is then solved with every observed value. Coordinates gated
+    /// [`OnlinePpcaParams::max_rejections`] frames in a row are not gated.
+    fn gate(&mut self, frame: &[f64]) -> (f64, usize) {
         let mut excess = self.excess_variance(frame);
         let Some(g) = self.params.outliers else {
-            return excess;
+            return (excess, 0);
         };
         let trusted = self.params.max_rejections.unwrap_or(u16::MAX);
         for _ in 0..self.params.passes {
@@ -694,7 +690,7 @@ impl OnlinePpca {
             }
             if !self.solve(frame) {
                 // Too little is left to place the frame.
-                return self.ungated(frame);
+                return (self.ungated(frame), 0);
             }
             excess = self.excess_variance(frame);
         }
@@ -709,9 +705,9 @@ impl OnlinePpca {
         #[expect(clippy::cast_precision_loss, reason = "small counts")]
         let too_many = rejected as f64 > self.params.max_rejected * observed as f64;
         if too_many {
-            return self.ungated(frame);
+            return (self.ungated(frame), 0);
         }
-        excess
+        (excess, rejected)
     }
 
     /// The frame solved with every observed value (the model does not fit it, or too little was left after

@@ -25,7 +25,7 @@ pub use skelfilt_lowrank::{
 };
 use skelfilt_lowrank::{DictionaryFilter, LowDimFilterParams, LowDimKalman, LowRankError, Mat};
 
-use super::runtime::{Built, CausalStage, StageCounters};
+use super::runtime::{Built, CausalStage, FrameEstimator, FrameStage, StageCounters};
 use super::stages::{OfflineOp, offline_per_point};
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 use crate::{Motion, Units};
@@ -191,52 +191,27 @@ impl CausalStage for LowDimStage {
     }
 }
 
-/// The dictionary stage: per-frame coding in the model's metres; a timestamp that does not advance repeats the
-/// previous output and is counted.
+/// The dictionary stage's estimator (run as a [`FrameStage`]): per-frame coding in the model's metres.
 struct DictionaryStage {
     coder: DictionaryFilter,
     scale: f64,
     input: Vec<f64>,
     output: Vec<f64>,
-    flags: Vec<Provenance>,
-    last_t_ns: Option<i64>,
-    stale: u64,
 }
 
-impl CausalStage for DictionaryStage {
+impl FrameEstimator for DictionaryStage {
     #[inline]
-    fn step(
-        &mut self,
-        t_ns: i64,
-        input: &[f64],
-        _confidence: Option<&[f64]>,
-        output: &mut [f64],
-        flags: &mut [Provenance],
-    ) {
-        if self.last_t_ns.is_some_and(|last| t_ns <= last) {
-            self.stale += 1;
-        } else {
-            self.last_t_ns = Some(t_ns);
-            for (m, v) in self.input.iter_mut().zip(input) {
-                *m = v * self.scale;
-            }
-            self.coder.step(&self.input, &mut self.output, &mut self.flags);
+    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+        for (m, v) in self.input.iter_mut().zip(input) {
+            *m = v * self.scale;
         }
+        self.coder.step(&self.input, &mut self.output, flags);
         for (o, m) in output.iter_mut().zip(&self.output) {
             *o = m / self.scale;
         }
-        flags.copy_from_slice(&self.flags);
     }
 
-    fn reset(&mut self) {
-        self.last_t_ns = None;
-        self.output.fill(f64::NAN);
-        self.flags.fill(Provenance::Missing);
-    }
-
-    fn stale_timestamps(&self) -> u64 {
-        self.stale
-    }
+    fn reset(&mut self) {}
 }
 
 /// Builds a `lowdim_kalman` stage: causal, or offline with `smooth = true`.
@@ -306,15 +281,13 @@ pub(crate) fn build_dictionary(
     check_layout(model.points(), dim, &c.model, ctx, kind)?;
     let coder = DictionaryFilter::new(model, c.sparsity, c.keep_observed)
         .map_err(|e| ctx.param_error(kind, None, param(e)))?;
-    Ok(Built::Causal(Box::new(DictionaryStage {
+    let stage = DictionaryStage {
         coder,
         scale: ctx.units.metres(),
         input: vec![0.0; dim],
         output: vec![f64::NAN; dim],
-        flags: vec![Provenance::Missing; dim],
-        last_t_ns: None,
-        stale: 0,
-    })))
+    };
+    Ok(Built::Causal(Box::new(FrameStage::new(stage, dim))))
 }
 
 /// Why training a model on recordings failed.

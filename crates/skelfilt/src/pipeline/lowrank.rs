@@ -35,7 +35,7 @@ use skelfilt_lowrank::{
     hankel::hankel_solve, nnmf, pca_fill, rpca, soft_impute, svt_complete, tsvd_denoise,
 };
 
-use super::runtime::{Built, CausalStage, StageCounters};
+use super::runtime::{Built, CausalStage, FrameEstimator, FrameStage, StageCounters};
 use super::stages::{OfflineOp, StageConfig, offline_per_point};
 use super::{BuildContext, PipelineError, StageSpec};
 use crate::Motion;
@@ -675,52 +675,19 @@ where
     })
 }
 
-/// A [`Streaming`] operator as a causal stage. A timestamp that does not advance returns the previous output
-/// and is counted, as every causal filter does.
-struct StreamingStage<M: WindowMethod> {
-    op: Streaming<M>,
-    last_t_ns: Option<i64>,
-    last_out: Vec<f64>,
-    last_flags: Vec<Provenance>,
-    stale: u64,
-}
-
-impl<M: WindowMethod + Send> CausalStage for StreamingStage<M> {
+impl<M: WindowMethod + Send> FrameEstimator for Streaming<M> {
     #[inline]
-    fn step(
-        &mut self,
-        t_ns: i64,
-        input: &[f64],
-        _confidence: Option<&[f64]>,
-        output: &mut [f64],
-        flags: &mut [Provenance],
-    ) {
-        if self.last_t_ns.is_some_and(|last| t_ns <= last) {
-            self.stale += 1;
-            output.copy_from_slice(&self.last_out);
-            flags.copy_from_slice(&self.last_flags);
-            return;
-        }
-        self.last_t_ns = Some(t_ns);
+    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
         // A failed window solve has already passed the measurements through; the next solve starts cold.
-        let _ = self.op.push(input, output, flags);
-        self.last_out.copy_from_slice(output);
-        self.last_flags.copy_from_slice(flags);
+        let _ = self.push(input, output, flags);
     }
 
     fn reset(&mut self) {
-        self.op.reset();
-        self.last_t_ns = None;
-        self.last_out.fill(f64::NAN);
-        self.last_flags.fill(Provenance::Missing);
-    }
-
-    fn stale_timestamps(&self) -> u64 {
-        self.stale
+        Streaming::reset(self);
     }
 
     fn lag(&self) -> usize {
-        self.op.lookahead()
+        self.lookahead()
     }
 }
 
@@ -749,13 +716,7 @@ fn streaming_of<M: WindowMethod + Send + 'static>(
         LowRankError::InvalidParameter { name, value, .. } => invalid(name, value),
         _ => invalid("parameters", f64::NAN),
     })?;
-    Ok(Box::new(StreamingStage {
-        op,
-        last_t_ns: None,
-        last_out: vec![f64::NAN; cols],
-        last_flags: vec![Provenance::Missing; cols],
-        stale: 0,
-    }))
+    Ok(Box::new(FrameStage::new(op, cols)))
 }
 
 /// The causal form of a windowed low-rank config.

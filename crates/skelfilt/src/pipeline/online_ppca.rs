@@ -12,7 +12,7 @@ use skelfilt_filters::{ParamError, Provenance};
 use skelfilt_lowrank::{OnlinePpca, OnlinePpcaParams};
 
 use super::learned::{no_overrides, param};
-use super::runtime::{Built, CausalStage};
+use super::runtime::{Built, FrameEstimator, FrameStage};
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 
 /// Parameters of the online PPCA stage (`kind = "online_ppca"`).
@@ -115,45 +115,15 @@ const fn default_true() -> bool {
     true
 }
 
-/// The stage: the estimator and the last output (repeated for a timestamp that does not advance).
-struct OnlinePpcaStage {
-    ppca: OnlinePpca,
-    last_t_ns: Option<i64>,
-    output: Vec<f64>,
-    flags: Vec<Provenance>,
-    stale: u64,
-}
-
-impl CausalStage for OnlinePpcaStage {
+impl FrameEstimator for OnlinePpca {
     #[inline]
-    fn step(
-        &mut self,
-        t_ns: i64,
-        input: &[f64],
-        _confidence: Option<&[f64]>,
-        output: &mut [f64],
-        flags: &mut [Provenance],
-    ) {
-        if self.last_t_ns.is_some_and(|last| t_ns <= last) {
-            self.stale += 1;
-        } else {
-            self.last_t_ns = Some(t_ns);
-            // A refit that failed keeps the previous model; this frame's output is written either way.
-            let _ = self.ppca.push(input, &mut self.output, &mut self.flags);
-        }
-        output.copy_from_slice(&self.output);
-        flags.copy_from_slice(&self.flags);
+    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+        // A refit that failed keeps the previous model; this frame's output is written either way.
+        let _ = self.push(input, output, flags);
     }
 
     fn reset(&mut self) {
-        self.ppca.reset();
-        self.last_t_ns = None;
-        self.output.fill(f64::NAN);
-        self.flags.fill(Provenance::Missing);
-    }
-
-    fn stale_timestamps(&self) -> u64 {
-        self.stale
+        OnlinePpca::reset(self);
     }
 }
 
@@ -210,11 +180,5 @@ pub(crate) fn build(
     };
     let cols = ctx.names.len() * 3;
     let ppca = OnlinePpca::new(cols, &params).map_err(|e| ctx.param_error(kind, None, param(e)))?;
-    Ok(Built::Causal(Box::new(OnlinePpcaStage {
-        ppca,
-        last_t_ns: None,
-        output: vec![f64::NAN; cols],
-        flags: vec![Provenance::Missing; cols],
-        stale: 0,
-    })))
+    Ok(Built::Causal(Box::new(FrameStage::new(ppca, cols))))
 }

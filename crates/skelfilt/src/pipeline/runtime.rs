@@ -213,6 +213,80 @@ impl<F: PointFilter + Send> CausalStage for PointStage<F> {
     }
 }
 
+/// An estimator from one frame to one frame (`J * 3` coordinates and their flags), the body of a
+/// [`FrameStage`].
+pub(crate) trait FrameEstimator: Send {
+    /// Writes the estimate of the frame `input` (`NaN` = missing) and one flag per coordinate.
+    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]);
+
+    /// Clears the state.
+    fn reset(&mut self);
+
+    /// Frames by which the output lags the input.
+    fn lag(&self) -> usize {
+        0
+    }
+}
+
+/// A [`FrameEstimator`] as a causal stage: a timestamp that does not advance returns the previous output and
+/// is counted, as every causal filter does.
+pub(crate) struct FrameStage<E> {
+    estimator: E,
+    last_t_ns: Option<i64>,
+    output: Vec<f64>,
+    flags: Vec<Provenance>,
+    stale: u64,
+}
+
+impl<E: FrameEstimator> FrameStage<E> {
+    /// The stage over frames of `cols` coordinates.
+    pub(crate) fn new(estimator: E, cols: usize) -> Self {
+        Self {
+            estimator,
+            last_t_ns: None,
+            output: vec![f64::NAN; cols],
+            flags: vec![Provenance::Missing; cols],
+            stale: 0,
+        }
+    }
+}
+
+impl<E: FrameEstimator> CausalStage for FrameStage<E> {
+    #[inline]
+    fn step(
+        &mut self,
+        t_ns: i64,
+        input: &[f64],
+        _confidence: Option<&[f64]>,
+        output: &mut [f64],
+        flags: &mut [Provenance],
+    ) {
+        if self.last_t_ns.is_some_and(|last| t_ns <= last) {
+            self.stale += 1;
+        } else {
+            self.last_t_ns = Some(t_ns);
+            self.estimator.estimate(input, &mut self.output, &mut self.flags);
+        }
+        output.copy_from_slice(&self.output);
+        flags.copy_from_slice(&self.flags);
+    }
+
+    fn reset(&mut self) {
+        self.estimator.reset();
+        self.last_t_ns = None;
+        self.output.fill(f64::NAN);
+        self.flags.fill(Provenance::Missing);
+    }
+
+    fn stale_timestamps(&self) -> u64 {
+        self.stale
+    }
+
+    fn lag(&self) -> usize {
+        self.estimator.lag()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::{Provenance as P, combine};
