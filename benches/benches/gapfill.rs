@@ -7,6 +7,10 @@
 //! * `gapfill/long_gaps`: one point of the same 1000-frame x 31-point signal missing in 8 runs of 30 frames,
 //!   filled by a not-a-knot cubic spline and by PCA fill (`PcaFillWorkspace::fill_into`, the workspace built
 //!   once; defaults: Gavish-Donoho rank of the complete frames), side by side.
+//! * `gapfill/causal_fill/<method>/<P>`: one frame with 10% of its coordinates missing through the online pipeline
+//!   of the catalogue rows `kalman_fill` (constant-velocity Kalman extrapolation) and `online_ppca_fill` (the
+//!   extrapolation corrected by online PPCA of the innovations, one refit per frame), side by side, for 17, 31 and
+//!   64 points.
 //!
 //! Run: `cargo bench -p skelfilt-benches --bench gapfill -- --quick`
 
@@ -15,6 +19,7 @@ use std::hint::black_box;
 use criterion::{BatchSize, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use skelfilt::ops::gapfill::{FillMethod, GapFillOptions, MaxGap, fill_gaps};
 use skelfilt::ops::gaussian::{GaussianParams, GaussianSmoother, Sigma};
+use skelfilt::pipeline::{Pipeline, StreamLayout};
 use skelfilt::{Motion, Units};
 use skelfilt_benches::test_signal;
 use skelfilt_filters::{GapPolicy, Hampel, HampelParams, Provenance, VecBank};
@@ -173,5 +178,52 @@ fn long_gaps(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, fill_motion, gaussian, hampel_bank, long_gaps);
+fn causal_fill(c: &mut Criterion) {
+    const SIGNAL_FRAMES: usize = 256;
+    let mut group = c.benchmark_group("gapfill/causal_fill");
+    for method in ["kalman_fill", "online_ppca_fill"] {
+        let config = skelfilt::eval::STANDARD_METHODS
+            .iter()
+            .find(|(m, _)| *m == method)
+            .map(|(_, c)| *c)
+            .expect("a catalogue row");
+        let pipe = Pipeline::from_toml(config).expect("config");
+        for points in [17_usize, 31, 64] {
+            let channels = 3 * points;
+            let mut signal = test_signal(SIGNAL_FRAMES, channels);
+            for (i, v) in signal.iter_mut().enumerate() {
+                if i % 10 == 3 {
+                    *v = f64::NAN;
+                }
+            }
+            let names = (0..points).map(|j| format!("p{j}")).collect();
+            let mut online = pipe
+                .online(&StreamLayout::new(names, 100.0, Units::M))
+                .expect("layout");
+            let (mut frame, mut t_ns) = (0_usize, 0_i64);
+            let mut step = move |online: &mut skelfilt::pipeline::OnlinePipeline| {
+                let x = &signal[frame * channels..(frame + 1) * channels];
+                black_box(online.update(t_ns, black_box(x), None));
+                frame = (frame + 1) % SIGNAL_FRAMES;
+                t_ns += DT_NS;
+            };
+            // Past the warm-up: the model is fitted.
+            for _ in 0..SIGNAL_FRAMES {
+                step(&mut online);
+            }
+            group.throughput(Throughput::Elements(1));
+            group.bench_function(BenchmarkId::new(method, points), |b| b.iter(|| step(&mut online)));
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    fill_motion,
+    gaussian,
+    hampel_bank,
+    long_gaps,
+    causal_fill
+);
 criterion_main!(benches);

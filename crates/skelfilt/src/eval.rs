@@ -447,10 +447,11 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
          tolerance = 1e-3\nkeep_observed = true\n",
     ),
     // SVT for noisy data (Cai, Candes & Shen 2010, eq. (3.13)): the constraint relaxed to the window's
-    // Gavish-Donoho noise level, so observed entries are denoised instead of reproduced.
+    // Gavish-Donoho noise level, so observed entries are denoised instead of reproduced. `tau` at 6 noise edges
+    // (not 1): nearer the constrained nuclear-norm minimum (docs/lowrank.md, MKE at 50 Hz 48.3 -> 45.4 mm).
     (
         "svt_noisy_w20h5",
-        "[[stage]]\nkind = \"svt\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\ntau_gd = 1.0\n\
+        "[[stage]]\nkind = \"svt\"\nwindow = 20\nlag = 10\nhankel_depth = 5\ncentre = true\ntau_gd = 6.0\n\
          tolerance = 1e-3\nnoise_gd = 1.0\n",
     ),
     (
@@ -603,6 +604,14 @@ pub const STANDARD_METHODS: &[(&str, &str)] = &[
         "kalman_fill",
         "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.0001\nprocess_noise = 100\n\
          pass_through = true\n",
+    ),
+    // Gap filling for clean data from the other points: each missing coordinate extrapolated at constant velocity
+    // and moved by its innovation's posterior mean given the measured coordinates' innovations, under an online
+    // PPCA model of the innovations (the body's points accelerate together). Measured coordinates pass through.
+    (
+        "online_ppca_fill",
+        "[[stage]]\nkind = \"online_ppca\"\ninnovations = true\nnoise_floor = 1e-6\noutliers = inf\n\
+         mismatch = inf\n",
     ),
     // The survey's hybrid comparison method (Das et al.): Kalman, then differential evolution towards the bone
     // lengths, fed back into the filters. Needs the recording's bones.

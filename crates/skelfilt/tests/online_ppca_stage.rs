@@ -1,5 +1,6 @@
 //! The `online_ppca` stage: causal, online equal to offline bit for bit, denoises and fills, in any units, with
-//! its configuration errors named.
+//! its configuration errors named; with `innovations = true`, fills gaps of clean data better than a
+//! constant-velocity extrapolation.
 
 use skelfilt::metrics::mpjpe;
 use skelfilt::noise::{NoiseKind, NoiseParams, corrupt};
@@ -108,4 +109,89 @@ fn configuration_errors_are_named() {
         let err = pipe.run_offline(&input).unwrap_err().to_string();
         assert!(err.contains("per-point overrides"), "{err}");
     }
+}
+
+const INNOVATIONS: &str = "[[stage]]\nkind = \"online_ppca\"\ninnovations = true\nnoise_floor = 1e-6\n\
+                           outliers = inf\nmismatch = inf\n";
+
+/// The catalogue's `kalman_fill`: measurements pass through, gaps are a constant-velocity extrapolation.
+const KALMAN_FILL: &str = "[[stage]]\nkind = \"kalman\"\norder = 1\nmeasurement_std = 0.0001\n\
+                           process_noise = 100\npass_through = true\n";
+
+#[test]
+fn innovations_fill_gaps_of_clean_data_from_the_other_points() {
+    let pipe = Pipeline::from_toml(INNOVATIONS).expect("config");
+    assert_eq!(pipe.lookahead(), Lookahead::Frames(0));
+    let truth = walking_default();
+    let input = corrupt(&truth, NoiseKind::Mk, &NoiseParams::default(), 7);
+    let out = pipe.run_offline(&input).expect("run");
+    let extrapolated = Pipeline::from_toml(KALMAN_FILL)
+        .expect("config")
+        .run_offline(&input)
+        .expect("run");
+    let (e_fill, e_extrapolated) = (mpjpe(&out.motion, &truth), mpjpe(&extrapolated.motion, &truth));
+    assert!(
+        e_fill < 0.8 * e_extrapolated,
+        "MPJPE {e_fill} mm filled, {e_extrapolated} mm extrapolated"
+    );
+    // Measured values pass through bit for bit; every gap is filled: by the extrapolation alone until the model
+    // has its 20 frames of innovations (`warm_up`; frame 0 has none, and a frame counts once each coordinate has
+    // been measured), then from the model.
+    let w = input.points() * 3;
+    let first_model = (0..input.frames())
+        .find(|&f| out.motion.provenance()[f * w..(f + 1) * w].contains(&Provenance::Filled))
+        .expect("a model");
+    assert!(
+        (21..=30).contains(&first_model),
+        "first model at frame {first_model}"
+    );
+    for (i, (&z, &y)) in input.positions().iter().zip(out.motion.positions()).enumerate() {
+        let (frame, flag) = (i / w, out.motion.provenance()[i]);
+        if z.is_nan() {
+            assert!(y.is_finite(), "frame {frame} value {i} not filled");
+            let want = if frame < first_model {
+                Provenance::Predicted
+            } else {
+                Provenance::Filled
+            };
+            assert_eq!(flag, want, "frame {frame} value {i}");
+        } else {
+            assert_eq!(y.to_bits(), z.to_bits(), "frame {frame} value {i}");
+            assert_eq!(flag, Provenance::Measured);
+        }
+    }
+    online_equals_offline(&pipe, &input, &out.motion);
+}
+
+#[test]
+fn innovations_stop_filling_after_max_gap() {
+    let pipe = Pipeline::from_toml(&format!("{INNOVATIONS}max_gap = 5\n")).expect("config");
+    let truth = walking_default();
+    let mut input = truth.clone();
+    let w = input.points() * 3;
+    // Point 2's x missing for frames 40..70, measured again from frame 70.
+    let gap = 40..70;
+    for f in gap.clone() {
+        input.positions_mut()[f * w + 6] = f64::NAN;
+    }
+    let out = pipe.run_offline(&input).expect("run");
+    for f in gap {
+        let (v, flag) = (
+            out.motion.positions()[f * w + 6],
+            out.motion.provenance()[f * w + 6],
+        );
+        if f < 45 {
+            assert_eq!(flag, Provenance::Filled, "frame {f}");
+            let err = (v - truth.positions()[f * w + 6]).abs();
+            assert!(err < 0.01, "frame {f}: {err} m from the truth");
+        } else {
+            assert_eq!(flag, Provenance::Missing, "frame {f}");
+            assert!(v.is_nan(), "frame {f}");
+        }
+    }
+    assert_eq!(
+        out.motion.positions()[70 * w + 6].to_bits(),
+        truth.positions()[70 * w + 6].to_bits()
+    );
+    assert_eq!(out.motion.provenance()[70 * w + 6], Provenance::Measured);
 }

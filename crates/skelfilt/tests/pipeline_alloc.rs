@@ -13,6 +13,11 @@ const POINTS: usize = 17;
 const CONFIG: &str = r#"
 [[stage]]
 kind = "online_ppca"
+innovations = true
+noise_floor = 1e-6
+max_gap = 3
+[[stage]]
+kind = "online_ppca"
 memory = "2 s"
 [[stage]]
 kind = "hampel"

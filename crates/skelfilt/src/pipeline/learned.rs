@@ -201,7 +201,7 @@ struct DictionaryStage {
 
 impl FrameEstimator for DictionaryStage {
     #[inline]
-    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+    fn estimate(&mut self, _t_ns: i64, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
         for (m, v) in self.input.iter_mut().zip(input) {
             *m = v * self.scale;
         }

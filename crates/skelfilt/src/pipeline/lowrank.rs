@@ -677,7 +677,7 @@ where
 
 impl<M: WindowMethod + Send> FrameEstimator for Streaming<M> {
     #[inline]
-    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+    fn estimate(&mut self, _t_ns: i64, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
         // A failed window solve has already passed the measurements through; the next solve starts cold.
         let _ = self.push(input, output, flags);
     }

@@ -6,6 +6,11 @@
 //! that filter for the smaller noise left: with `bandwidth_hz`, a `kalman` stage's smoothing depends on the
 //! bandwidth alone (its process noise follows `measurement_std`). At 50 Hz, 10 to 12 Hz did best after this
 //! stage, against 6 Hz without it (docs/pipeline.md, "Online PCA before the Kalman filter").
+//!
+//! With `innovations = true` it fills gaps of clean data instead: the model is of the innovations of a
+//! constant-velocity extrapolation, and a missing coordinate is its extrapolation plus its innovation's posterior
+//! mean given the measured ones (catalogue row `online_ppca_fill`; causal MK at 50 Hz 0.79 -> 0.62 mm against
+//! `kalman_fill`).
 
 use serde::{Deserialize, Serialize};
 use skelfilt_filters::{ParamError, Provenance};
@@ -59,6 +64,17 @@ pub struct OnlinePpcaConfig {
     /// Pass observed values through unchanged; only missing ones are filled (default `false`).
     #[serde(default)]
     pub keep_observed: bool,
+    /// Gap filling of clean data (default `false`): model the innovations of a constant-velocity extrapolation
+    /// instead of the positions, and fill a missing coordinate by its extrapolation plus its innovation's
+    /// posterior mean given the observed ones. Observed values pass through (`keep_observed` is implied); the
+    /// first frames, before a model, are filled by the extrapolation alone (`predicted`). Set `noise_floor` to
+    /// the data's precision (e.g. `1e-6`), `outliers` and `mismatch` to `inf`.
+    #[serde(default)]
+    pub innovations: bool,
+    /// With `innovations`: the longest run of missing samples a coordinate is filled over; after it, `NaN` and
+    /// `missing` until it is measured again (default 10 frames).
+    #[serde(default = "default_max_gap")]
+    pub max_gap: FrameSpan,
 }
 
 impl Default for OnlinePpcaConfig {
@@ -75,12 +91,18 @@ impl Default for OnlinePpcaConfig {
             mismatch: default_mismatch(),
             translation: true,
             keep_observed: false,
+            innovations: false,
+            max_gap: default_max_gap(),
         }
     }
 }
 
 const fn default_warm_up() -> FrameSpan {
     FrameSpan::Frames(20)
+}
+
+const fn default_max_gap() -> FrameSpan {
+    FrameSpan::Frames(10)
 }
 
 const fn default_refresh() -> FrameSpan {
@@ -117,13 +139,116 @@ const fn default_true() -> bool {
 
 impl FrameEstimator for OnlinePpca {
     #[inline]
-    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+    fn estimate(&mut self, _t_ns: i64, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
         // A refit that failed keeps the previous model; this frame's output is written either way.
         let _ = self.push(input, output, flags);
     }
 
     fn reset(&mut self) {
         OnlinePpca::reset(self);
+    }
+}
+
+/// Gap filling of clean data by online PPCA of innovations (`innovations = true`): each coordinate is
+/// extrapolated at constant velocity from the stage's last two outputs, and a missing coordinate's innovation
+/// (its value minus the extrapolation) is the posterior mean given the observed coordinates' innovations, under a
+/// PPCA model of the innovations so far. The body's points accelerate together, so the measured points of a
+/// frame say how far the missing ones left their extrapolation. Observed values pass through.
+///
+/// ```text
+/// p_t = y_{t-1} + (y_{t-1} - y_{t-2}) (t - t_{t-1}) / (t_{t-1} - t_{t-2})    constant-velocity extrapolation
+/// e_t = z_t - p_t  (observed coordinates),  e_t ~ PPCA(m, V, D, s2)           (Tipping & Bishop 1999)
+/// y_t = z_t (observed),   p_t + E[e_t | e_t,observed] (missing)
+/// ```
+struct InnovationPpca {
+    ppca: OnlinePpca,
+    /// Coordinates missing longer than this many frames are no longer extrapolated (`NaN`, `missing`).
+    max_gap: u32,
+    /// The last two outputs (`last` at `t_last`, `before` at `t_before`).
+    last: Vec<f64>,
+    before: Vec<f64>,
+    t_last: Option<i64>,
+    t_before: Option<i64>,
+    /// Frames since each coordinate was last measured.
+    gap: Vec<u32>,
+    predicted: Vec<f64>,
+    innovation: Vec<f64>,
+    filled: Vec<f64>,
+    ppca_flags: Vec<Provenance>,
+}
+
+impl InnovationPpca {
+    fn new(ppca: OnlinePpca, cols: usize, max_gap: u32) -> Self {
+        Self {
+            ppca,
+            max_gap,
+            last: vec![f64::NAN; cols],
+            before: vec![f64::NAN; cols],
+            t_last: None,
+            t_before: None,
+            gap: vec![0; cols],
+            predicted: vec![f64::NAN; cols],
+            innovation: vec![f64::NAN; cols],
+            filled: vec![f64::NAN; cols],
+            ppca_flags: vec![Provenance::Missing; cols],
+        }
+    }
+}
+
+impl FrameEstimator for InnovationPpca {
+    fn estimate(&mut self, t_ns: i64, input: &[f64], output: &mut [f64], flags: &mut [Provenance]) {
+        // The last step's velocity, scaled to this step (frame times may vary).
+        let ratio = match (self.t_last, self.t_before) {
+            (Some(l), Some(b)) => (t_ns - l) as f64 / (l - b) as f64,
+            _ => 0.0,
+        };
+        let previous = self.last.iter().zip(&self.before);
+        let targets = self.predicted.iter_mut().zip(&mut self.innovation);
+        for (((p, e), &z), (&l, &b)) in targets.zip(input).zip(previous) {
+            *p = if b.is_finite() {
+                (l - b).mul_add(ratio, l)
+            } else {
+                l
+            };
+            *e = z - *p;
+        }
+        // A refit that failed keeps the previous model; the innovations are written either way.
+        let _ = self
+            .ppca
+            .push(&self.innovation, &mut self.filled, &mut self.ppca_flags);
+        for c in 0..input.len() {
+            let (z, p, e) = (input[c], self.predicted[c], self.filled[c]);
+            self.gap[c] = if z.is_finite() {
+                0
+            } else {
+                self.gap[c].saturating_add(1)
+            };
+            let (value, flag) = if z.is_finite() {
+                (z, Provenance::Measured)
+            } else if !p.is_finite() || self.gap[c] > self.max_gap {
+                (f64::NAN, Provenance::Missing)
+            } else if e.is_finite() {
+                (p + e, Provenance::Filled)
+            } else {
+                // No model yet (warm-up) or too little observed: the extrapolation alone.
+                (p, Provenance::Predicted)
+            };
+            output[c] = value;
+            flags[c] = flag;
+        }
+        std::mem::swap(&mut self.before, &mut self.last);
+        self.last.copy_from_slice(output);
+        self.t_before = self.t_last;
+        self.t_last = Some(t_ns);
+    }
+
+    fn reset(&mut self) {
+        self.ppca.reset();
+        self.last.fill(f64::NAN);
+        self.before.fill(f64::NAN);
+        self.t_last = None;
+        self.t_before = None;
+        self.gap.fill(0);
     }
 }
 
@@ -180,5 +305,10 @@ pub(crate) fn build(
     };
     let cols = ctx.names.len() * 3;
     let ppca = OnlinePpca::new(cols, &params).map_err(|e| ctx.param_error(kind, None, param(e)))?;
+    if c.innovations {
+        let max_gap = c.max_gap.frames(ctx.rate_hz);
+        let stage = InnovationPpca::new(ppca, cols, max_gap);
+        return Ok(Built::Causal(Box::new(FrameStage::new(stage, cols))));
+    }
     Ok(Built::Causal(Box::new(FrameStage::new(ppca, cols))))
 }

@@ -214,10 +214,12 @@ impl<F: PointFilter + Send> CausalStage for PointStage<F> {
 }
 
 /// An estimator from one frame to one frame (`J * 3` coordinates and their flags), the body of a
-/// [`FrameStage`].
+/// [`FrameStage`]. (The frame estimators are the low-rank stages, so both exist with that feature only.)
+#[cfg(feature = "lowrank")]
 pub(crate) trait FrameEstimator: Send {
-    /// Writes the estimate of the frame `input` (`NaN` = missing) and one flag per coordinate.
-    fn estimate(&mut self, input: &[f64], output: &mut [f64], flags: &mut [Provenance]);
+    /// Writes the estimate of the frame `input` (`NaN` = missing) at time `t_ns` (later than the previous
+    /// frame's) and one flag per coordinate.
+    fn estimate(&mut self, t_ns: i64, input: &[f64], output: &mut [f64], flags: &mut [Provenance]);
 
     /// Clears the state.
     fn reset(&mut self);
@@ -230,6 +232,7 @@ pub(crate) trait FrameEstimator: Send {
 
 /// A [`FrameEstimator`] as a causal stage: a timestamp that does not advance returns the previous output and
 /// is counted, as every causal filter does.
+#[cfg(feature = "lowrank")]
 pub(crate) struct FrameStage<E> {
     estimator: E,
     last_t_ns: Option<i64>,
@@ -238,6 +241,7 @@ pub(crate) struct FrameStage<E> {
     stale: u64,
 }
 
+#[cfg(feature = "lowrank")]
 impl<E: FrameEstimator> FrameStage<E> {
     /// The stage over frames of `cols` coordinates.
     pub(crate) fn new(estimator: E, cols: usize) -> Self {
@@ -251,6 +255,7 @@ impl<E: FrameEstimator> FrameStage<E> {
     }
 }
 
+#[cfg(feature = "lowrank")]
 impl<E: FrameEstimator> CausalStage for FrameStage<E> {
     #[inline]
     fn step(
@@ -265,7 +270,8 @@ impl<E: FrameEstimator> CausalStage for FrameStage<E> {
             self.stale += 1;
         } else {
             self.last_t_ns = Some(t_ns);
-            self.estimator.estimate(input, &mut self.output, &mut self.flags);
+            self.estimator
+                .estimate(t_ns, input, &mut self.output, &mut self.flags);
         }
         output.copy_from_slice(&self.output);
         flags.copy_from_slice(&self.flags);
