@@ -95,6 +95,7 @@ fn configuration_errors_are_named() {
         ("warm_up", "1"),
         ("memory", "0"),
         ("refresh", "0"),
+        ("max_gap", "5"),
     ] {
         let pipe = Pipeline::from_toml(&format!("[[stage]]\nkind = \"online_ppca\"\n{key} = {value}\n"))
             .expect("config parses");

@@ -71,10 +71,10 @@ pub struct OnlinePpcaConfig {
     /// the data's precision (e.g. `1e-6`), `outliers` and `mismatch` to `inf`.
     #[serde(default)]
     pub innovations: bool,
-    /// With `innovations`: the longest run of missing samples a coordinate is filled over; after it, `NaN` and
-    /// `missing` until it is measured again (default 10 frames).
-    #[serde(default = "default_max_gap")]
-    pub max_gap: FrameSpan,
+    /// With `innovations` only: the longest run of missing samples a coordinate is filled over; after it, `NaN`
+    /// and `missing` until it is measured again (default 10 frames).
+    #[serde(default)]
+    pub max_gap: Option<FrameSpan>,
 }
 
 impl Default for OnlinePpcaConfig {
@@ -92,17 +92,13 @@ impl Default for OnlinePpcaConfig {
             translation: true,
             keep_observed: false,
             innovations: false,
-            max_gap: default_max_gap(),
+            max_gap: None,
         }
     }
 }
 
 const fn default_warm_up() -> FrameSpan {
     FrameSpan::Frames(20)
-}
-
-const fn default_max_gap() -> FrameSpan {
-    FrameSpan::Frames(10)
 }
 
 const fn default_refresh() -> FrameSpan {
@@ -148,6 +144,9 @@ impl FrameEstimator for OnlinePpca {
         OnlinePpca::reset(self);
     }
 }
+
+/// Default `max_gap` of the innovations mode, frames.
+const DEFAULT_MAX_GAP: u32 = 10;
 
 /// Gap filling of clean data by online PPCA of innovations (`innovations = true`): each coordinate is
 /// extrapolated at constant velocity from the stage's last two outputs, and a missing coordinate's innovation
@@ -286,6 +285,10 @@ pub(crate) fn build(
     if refresh < 1 {
         return Err(bad("refresh", f64::from(refresh), "must be at least 1 frame"));
     }
+    if let Some(span) = c.max_gap.filter(|_| !c.innovations) {
+        let frames = f64::from(span.frames(ctx.rate_hz));
+        return Err(bad("max_gap", frames, "needs innovations = true"));
+    }
     let memory = c.memory.map(|m| m.frames(ctx.rate_hz));
     if let Some(m) = memory.filter(|&m| m < 1) {
         return Err(bad("memory", f64::from(m), "must be at least 1 frame"));
@@ -306,7 +309,7 @@ pub(crate) fn build(
     let cols = ctx.names.len() * 3;
     let ppca = OnlinePpca::new(cols, &params).map_err(|e| ctx.param_error(kind, None, param(e)))?;
     if c.innovations {
-        let max_gap = c.max_gap.frames(ctx.rate_hz);
+        let max_gap = c.max_gap.map_or(DEFAULT_MAX_GAP, |s| s.frames(ctx.rate_hz));
         let stage = InnovationPpca::new(ppca, cols, max_gap);
         return Ok(Built::Causal(Box::new(FrameStage::new(stage, cols))));
     }
