@@ -13,11 +13,12 @@
 //! `kalman_fill`).
 
 use serde::{Deserialize, Serialize};
-use skelfilt_filters::{ParamError, Provenance};
+use skelfilt_filters::{GapPolicy, GapState, ParamError, Provenance};
 use skelfilt_lowrank::{OnlinePpca, OnlinePpcaParams};
 
 use super::learned::{no_overrides, param};
 use super::runtime::{Built, FrameEstimator, FrameStage};
+use super::stages::gap_policy;
 use super::{BuildContext, FrameSpan, PipelineError, StageSpec};
 
 /// Parameters of the online PPCA stage (`kind = "online_ppca"`).
@@ -72,7 +73,7 @@ pub struct OnlinePpcaConfig {
     #[serde(default)]
     pub innovations: bool,
     /// With `innovations` only: the longest run of missing samples a coordinate is filled over; after it, `NaN`
-    /// and `missing` until it is measured again (default 10 frames).
+    /// and `missing` until it is measured again (default [`GapPolicy::DEFAULT`], 10 frames).
     #[serde(default)]
     pub max_gap: Option<FrameSpan>,
 }
@@ -145,9 +146,6 @@ impl FrameEstimator for OnlinePpca {
     }
 }
 
-/// Default `max_gap` of the innovations mode, frames.
-const DEFAULT_MAX_GAP: u32 = 10;
-
 /// Gap filling of clean data by online PPCA of innovations (`innovations = true`): each coordinate is
 /// extrapolated at constant velocity from the stage's last two outputs, and a missing coordinate's innovation
 /// (its value minus the extrapolation) is the posterior mean given the observed coordinates' innovations, under a
@@ -161,15 +159,15 @@ const DEFAULT_MAX_GAP: u32 = 10;
 /// ```
 struct InnovationPpca {
     ppca: OnlinePpca,
-    /// Coordinates missing longer than this many frames are no longer extrapolated (`NaN`, `missing`).
-    max_gap: u32,
+    /// Coordinates missing longer than its `max_gap` are no longer extrapolated (`NaN`, `missing`).
+    gaps: GapPolicy,
     /// The last two outputs (`last` at `t_last`, `before` at `t_before`).
     last: Vec<f64>,
     before: Vec<f64>,
     t_last: Option<i64>,
     t_before: Option<i64>,
-    /// Frames since each coordinate was last measured.
-    gap: Vec<u32>,
+    /// Each coordinate's current run of missing samples.
+    gap: Vec<GapState>,
     predicted: Vec<f64>,
     innovation: Vec<f64>,
     filled: Vec<f64>,
@@ -177,15 +175,15 @@ struct InnovationPpca {
 }
 
 impl InnovationPpca {
-    fn new(ppca: OnlinePpca, cols: usize, max_gap: u32) -> Self {
+    fn new(ppca: OnlinePpca, cols: usize, gaps: GapPolicy) -> Self {
         Self {
             ppca,
-            max_gap,
+            gaps,
             last: vec![f64::NAN; cols],
             before: vec![f64::NAN; cols],
             t_last: None,
             t_before: None,
-            gap: vec![0; cols],
+            gap: vec![GapState::new(); cols],
             predicted: vec![f64::NAN; cols],
             innovation: vec![f64::NAN; cols],
             filled: vec![f64::NAN; cols],
@@ -217,14 +215,15 @@ impl FrameEstimator for InnovationPpca {
             .push(&self.innovation, &mut self.filled, &mut self.ppca_flags);
         for c in 0..input.len() {
             let (z, p, e) = (input[c], self.predicted[c], self.filled[c]);
-            self.gap[c] = if z.is_finite() {
-                0
+            let bridged = if z.is_finite() {
+                self.gap[c].measured();
+                true
             } else {
-                self.gap[c].saturating_add(1)
+                self.gap[c].missing(self.gaps)
             };
             let (value, flag) = if z.is_finite() {
                 (z, Provenance::Measured)
-            } else if !p.is_finite() || self.gap[c] > self.max_gap {
+            } else if !p.is_finite() || !bridged {
                 (f64::NAN, Provenance::Missing)
             } else if e.is_finite() {
                 (p + e, Provenance::Filled)
@@ -247,7 +246,7 @@ impl FrameEstimator for InnovationPpca {
         self.before.fill(f64::NAN);
         self.t_last = None;
         self.t_before = None;
-        self.gap.fill(0);
+        self.gap.fill(GapState::new());
     }
 }
 
@@ -309,8 +308,7 @@ pub(crate) fn build(
     let cols = ctx.names.len() * 3;
     let ppca = OnlinePpca::new(cols, &params).map_err(|e| ctx.param_error(kind, None, param(e)))?;
     if c.innovations {
-        let max_gap = c.max_gap.map_or(DEFAULT_MAX_GAP, |s| s.frames(ctx.rate_hz));
-        let stage = InnovationPpca::new(ppca, cols, max_gap);
+        let stage = InnovationPpca::new(ppca, cols, gap_policy(c.max_gap, ctx));
         return Ok(Built::Causal(Box::new(FrameStage::new(stage, cols))));
     }
     Ok(Built::Causal(Box::new(FrameStage::new(ppca, cols))))

@@ -283,7 +283,7 @@ impl StageConfig {
 }
 
 /// The gap policy of a causal stage: `max_gap` resolved at the data's rate, or the default.
-fn gap_policy(max_gap: Option<FrameSpan>, ctx: &BuildContext<'_>) -> GapPolicy {
+pub(super) fn gap_policy(max_gap: Option<FrameSpan>, ctx: &BuildContext<'_>) -> GapPolicy {
     max_gap.map_or(GapPolicy::DEFAULT, |s| GapPolicy::new(s.frames(ctx.rate_hz)))
 }
 
